@@ -1,0 +1,358 @@
+//! On-off semi-active laws (thesis ch. 1.4 and 6.1).
+//!
+//! Every law maps [`States`] to a [`Demand`]: a damping fraction of zeta_max and the branch that fired.
+//! Laws decide on the hysteresis signs the estimator provides, never on raw noisy values (LRD, which
+//! compares a magnitude against a threshold, is the one exception). They hold no clock and allocate
+//! nothing.
+
+use crate::error::{check_positive, check_range};
+use crate::{Branch, Demand, ParamError, States};
+
+/// A law and its parameters, as configured. Serialised with a `law` tag, e.g. `law = "nrs"`.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(tag = "law", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum LawKind {
+    /// Constant damping: `fraction` of zeta_max (1 = the passive reference at zeta_max).
+    Passive {
+        /// Damping fraction of zeta_max, in [0, 1].
+        #[serde(default = "one")]
+        fraction: f64,
+    },
+    /// Rakheja-Sankar (eq. 1-24): zeta_max when x_r x_r' <= 0, else beta zeta_max.
+    RakhejaSankar {
+        /// Low-state fraction beta, in [0, 1].
+        #[serde(default)]
+        beta: f64,
+    },
+    /// N-R-S (eq. 6-1): four states zeta_max, Gamma zeta_max, beta zeta_max, Gamma beta zeta_max.
+    Nrs {
+        /// Low-state fraction beta, in [0, Gamma].
+        #[serde(default)]
+        beta: f64,
+        /// Asymmetry factor Gamma, in [0, 1].
+        #[serde(default = "gamma_default")]
+        gamma: f64,
+    },
+    /// On-off skyhook, 1-DOF form (eq. 1-19): zeta_max when x' (x' - y') >= 0, else beta zeta_max.
+    Skyhook {
+        /// Low-state fraction beta, in [0, 1].
+        #[serde(default)]
+        beta: f64,
+    },
+    /// On-off groundhook (eq. 1-20), with the base (or unsprung mass) velocity as x1':
+    /// beta zeta_max when x1' (x2' - x1') >= 0, else zeta_max.
+    Groundhook {
+        /// Low-state fraction beta, in [0, 1].
+        #[serde(default)]
+        beta: f64,
+    },
+    /// Limited relative displacement (eq. 1-26): zeta_max when |x_r| >= delta, else beta zeta_max.
+    Lrd {
+        /// Threshold delta, m (> 0).
+        delta_m: f64,
+        /// Low-state fraction beta, in [0, 1].
+        #[serde(default)]
+        beta: f64,
+    },
+}
+
+fn one() -> f64 {
+    1.0
+}
+fn gamma_default() -> f64 {
+    0.7
+}
+
+/// Names accepted for `law`, for error messages and `--help`.
+pub const LAW_NAMES: &[&str] = &["passive", "rakheja-sankar", "nrs", "skyhook", "groundhook", "lrd"];
+
+impl LawKind {
+    /// Short, stable name (the serde tag).
+    pub fn name(&self) -> &'static str {
+        match self {
+            LawKind::Passive { .. } => "passive",
+            LawKind::RakhejaSankar { .. } => "rakheja-sankar",
+            LawKind::Nrs { .. } => "nrs",
+            LawKind::Skyhook { .. } => "skyhook",
+            LawKind::Groundhook { .. } => "groundhook",
+            LawKind::Lrd { .. } => "lrd",
+        }
+    }
+
+    /// Numeric id logged with every cycle (stable across versions).
+    pub fn id(&self) -> u8 {
+        match self {
+            LawKind::Passive { .. } => 0,
+            LawKind::RakhejaSankar { .. } => 1,
+            LawKind::Nrs { .. } => 2,
+            LawKind::Skyhook { .. } => 3,
+            LawKind::Groundhook { .. } => 4,
+            LawKind::Lrd { .. } => 5,
+        }
+    }
+
+    /// The default parameters of the law called `name` (one of [`LAW_NAMES`]).
+    pub fn from_name(name: &str) -> Result<LawKind, ParamError> {
+        Ok(match name {
+            "passive" => LawKind::Passive { fraction: 1.0 },
+            "rakheja-sankar" | "rs" | "r-s" => LawKind::RakhejaSankar { beta: 0.0 },
+            "nrs" | "n-r-s" => LawKind::Nrs { beta: 0.0, gamma: gamma_default() },
+            "skyhook" => LawKind::Skyhook { beta: 0.0 },
+            "groundhook" => LawKind::Groundhook { beta: 0.0 },
+            "lrd" => LawKind::Lrd { delta_m: 1e-3, beta: 0.0 },
+            other => return Err(ParamError::new("law", other, format!("must be one of {}", LAW_NAMES.join(", ")))),
+        })
+    }
+
+    /// Check every parameter against its allowed range.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        match *self {
+            LawKind::Passive { fraction } => check_range("law.fraction", fraction, 0.0, 1.0).map(drop),
+            LawKind::RakhejaSankar { beta } | LawKind::Skyhook { beta } | LawKind::Groundhook { beta } => {
+                check_range("law.beta", beta, 0.0, 1.0).map(drop)
+            }
+            LawKind::Nrs { beta, gamma } => {
+                check_range("law.gamma", gamma, 0.0, 1.0)?;
+                check_range("law.beta", beta, 0.0, 1.0)?;
+                if beta > gamma {
+                    return Err(ParamError::new(
+                        "law.beta",
+                        beta,
+                        format!("must not exceed law.gamma = {gamma} (N-R-S needs 0 <= beta <= Gamma <= 1)"),
+                    ));
+                }
+                Ok(())
+            }
+            LawKind::Lrd { delta_m, beta } => {
+                check_positive("law.delta_m", delta_m)?;
+                check_range("law.beta", beta, 0.0, 1.0).map(drop)
+            }
+        }
+    }
+
+    /// Set one parameter by name (`beta`, `gamma`, `fraction`, `delta_m`), validating the result.
+    pub fn with_param(mut self, key: &str, value: f64) -> Result<LawKind, ParamError> {
+        let slot = match (&mut self, key) {
+            (LawKind::Passive { fraction }, "fraction") => fraction,
+            (LawKind::RakhejaSankar { beta }, "beta")
+            | (LawKind::Skyhook { beta }, "beta")
+            | (LawKind::Groundhook { beta }, "beta")
+            | (LawKind::Nrs { beta, .. }, "beta")
+            | (LawKind::Lrd { beta, .. }, "beta") => beta,
+            (LawKind::Nrs { gamma, .. }, "gamma") => gamma,
+            (LawKind::Lrd { delta_m, .. }, "delta_m") => delta_m,
+            (law, key) => {
+                return Err(ParamError::new(
+                    format!("law.{key}"),
+                    value,
+                    format!("is not a parameter of {}; it has {}", law.name(), law.param_names().join(", ")),
+                ))
+            }
+        };
+        *slot = value;
+        self.validate()?;
+        Ok(self)
+    }
+
+    /// Parameter names this law takes.
+    pub fn param_names(&self) -> &'static [&'static str] {
+        match self {
+            LawKind::Passive { .. } => &["fraction"],
+            LawKind::Nrs { .. } => &["beta", "gamma"],
+            LawKind::Lrd { .. } => &["delta_m", "beta"],
+            _ => &["beta"],
+        }
+    }
+
+    /// Damping fractions the law applies in the four quadrants of x_r = A cos(psi) (Q1: x_r > 0, x_r' < 0;
+    /// Q2: both < 0; Q3: x_r < 0, x_r' > 0; Q4: both > 0), for the method of averaging. `None` for laws that
+    /// do not switch on the x_r / x_r' quadrant (skyhook, groundhook, LRD).
+    pub fn quadrant_fractions(&self) -> Option<[f64; 4]> {
+        match *self {
+            LawKind::Passive { fraction } => Some([fraction; 4]),
+            LawKind::RakhejaSankar { beta } => Some([1.0, beta, 1.0, beta]),
+            LawKind::Nrs { beta, gamma } => Some([gamma, gamma * beta, 1.0, beta]),
+            _ => None,
+        }
+    }
+}
+
+/// A validated law, ready to run in the cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Law {
+    kind: LawKind,
+}
+
+impl Law {
+    /// Validate `kind` and build the law.
+    pub fn new(kind: LawKind) -> Result<Law, ParamError> {
+        kind.validate()?;
+        Ok(Law { kind })
+    }
+
+    /// The law's configuration.
+    pub fn kind(&self) -> &LawKind {
+        &self.kind
+    }
+
+    /// Decide the damping for one sample. Allocation-free, branch-only.
+    #[inline]
+    pub fn decide(&mut self, s: &States) -> Demand {
+        let d = |fraction: f64, branch: Branch| Demand { fraction, branch };
+        match self.kind {
+            LawKind::Passive { fraction } => d(fraction, Branch::Constant),
+            LawKind::RakhejaSankar { beta } => {
+                // x_r x_r' <= 0: the spring and damper forces oppose, so damping lowers x''.
+                if (s.sx as i32) * (s.sv as i32) <= 0 {
+                    d(1.0, Branch::Max)
+                } else {
+                    d(beta, Branch::Low)
+                }
+            }
+            LawKind::Nrs { beta, gamma } => match (s.sx > 0, s.sv > 0) {
+                (false, true) => d(1.0, Branch::Max),
+                (true, false) => d(gamma, Branch::High),
+                (true, true) => d(beta, Branch::Low),
+                (false, false) => d(gamma * beta, Branch::VeryLow),
+            },
+            LawKind::Skyhook { beta } => {
+                if (s.s_vmass as i32) * (s.sv as i32) >= 0 {
+                    d(1.0, Branch::Max)
+                } else {
+                    d(beta, Branch::Low)
+                }
+            }
+            LawKind::Groundhook { beta } => {
+                if (s.s_vbase as i32) * (s.sv as i32) >= 0 {
+                    d(beta, Branch::Low)
+                } else {
+                    d(1.0, Branch::Max)
+                }
+            }
+            LawKind::Lrd { delta_m, beta } => {
+                if s.x_rel.abs() >= delta_m {
+                    d(1.0, Branch::Max)
+                } else {
+                    d(beta, Branch::Low)
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn st(sx: i8, sv: i8) -> States {
+        States { sx, sv, valid: true, ..Default::default() }
+    }
+
+    fn decide(kind: LawKind, s: States) -> Demand {
+        Law::new(kind).unwrap().decide(&s)
+    }
+
+    #[test]
+    fn rakheja_sankar_eq_1_24() {
+        let k = LawKind::RakhejaSankar { beta: 0.2 };
+        // x_r x_r' <= 0 -> zeta_max
+        assert_eq!(decide(k, st(1, -1)), Demand { fraction: 1.0, branch: Branch::Max });
+        assert_eq!(decide(k, st(-1, 1)), Demand { fraction: 1.0, branch: Branch::Max });
+        // x_r x_r' > 0 -> beta zeta_max
+        assert_eq!(decide(k, st(1, 1)), Demand { fraction: 0.2, branch: Branch::Low });
+        assert_eq!(decide(k, st(-1, -1)), Demand { fraction: 0.2, branch: Branch::Low });
+    }
+
+    #[test]
+    fn nrs_eq_6_1_four_states() {
+        let k = LawKind::Nrs { beta: 0.1, gamma: 0.7 };
+        // x_r <= 0, x_r' > 0 -> zeta_max
+        assert_eq!(decide(k, st(-1, 1)), Demand { fraction: 1.0, branch: Branch::Max });
+        // x_r > 0, x_r' <= 0 -> Gamma zeta_max
+        assert_eq!(decide(k, st(1, -1)), Demand { fraction: 0.7, branch: Branch::High });
+        // x_r > 0, x_r' > 0 -> beta zeta_max
+        assert_eq!(decide(k, st(1, 1)), Demand { fraction: 0.1, branch: Branch::Low });
+        // x_r <= 0, x_r' <= 0 -> Gamma beta zeta_max
+        let v = decide(k, st(-1, -1));
+        assert_eq!(v.branch, Branch::VeryLow);
+        assert!((v.fraction - 0.07).abs() < 1e-15);
+    }
+
+    #[test]
+    fn nrs_reduces_to_rs_and_passive() {
+        // beta = 0, Gamma = 1 is R-S; beta = Gamma = 1 is passive (thesis 6.1).
+        for (sx, sv) in [(1, 1), (1, -1), (-1, 1), (-1, -1)] {
+            let a = decide(LawKind::Nrs { beta: 0.0, gamma: 1.0 }, st(sx, sv)).fraction;
+            let b = decide(LawKind::RakhejaSankar { beta: 0.0 }, st(sx, sv)).fraction;
+            assert_eq!(a, b);
+            assert_eq!(decide(LawKind::Nrs { beta: 1.0, gamma: 1.0 }, st(sx, sv)).fraction, 1.0);
+        }
+    }
+
+    #[test]
+    fn skyhook_eq_1_19() {
+        let k = LawKind::Skyhook { beta: 0.0 };
+        let s = |vm: i8, sv: i8| States { s_vmass: vm, sv, valid: true, ..Default::default() };
+        assert_eq!(decide(k, s(1, 1)).fraction, 1.0);
+        assert_eq!(decide(k, s(-1, -1)).fraction, 1.0);
+        assert_eq!(decide(k, s(1, -1)).fraction, 0.0);
+        assert_eq!(decide(k, s(-1, 1)).fraction, 0.0);
+    }
+
+    #[test]
+    fn groundhook_eq_1_20() {
+        let k = LawKind::Groundhook { beta: 0.0 };
+        let s = |vb: i8, sv: i8| States { s_vbase: vb, sv, valid: true, ..Default::default() };
+        assert_eq!(decide(k, s(1, 1)).fraction, 0.0);
+        assert_eq!(decide(k, s(-1, -1)).fraction, 0.0);
+        assert_eq!(decide(k, s(1, -1)).fraction, 1.0);
+        assert_eq!(decide(k, s(-1, 1)).fraction, 1.0);
+    }
+
+    #[test]
+    fn lrd_eq_1_26() {
+        let k = LawKind::Lrd { delta_m: 1e-3, beta: 0.3 };
+        let s = |x: f64| States { x_rel: x, valid: true, ..Default::default() };
+        assert_eq!(decide(k, s(1e-3)).fraction, 1.0);
+        assert_eq!(decide(k, s(-2e-3)).fraction, 1.0);
+        assert_eq!(decide(k, s(0.5e-3)).fraction, 0.3);
+        assert_eq!(decide(k, s(-0.99e-3)).branch, Branch::Low);
+    }
+
+    #[test]
+    fn passive_constant() {
+        assert_eq!(
+            decide(LawKind::Passive { fraction: 0.4 }, st(1, 1)),
+            Demand { fraction: 0.4, branch: Branch::Constant }
+        );
+    }
+
+    #[test]
+    fn bad_parameters_are_named() {
+        let e = Law::new(LawKind::Nrs { beta: 0.8, gamma: 0.6 }).unwrap_err();
+        assert_eq!(e.param, "law.beta");
+        assert!(e.to_string().contains("law.gamma"), "{e}");
+        let e = Law::new(LawKind::RakhejaSankar { beta: 1.5 }).unwrap_err();
+        assert!(e.to_string().contains("[0, 1]"), "{e}");
+        let e = Law::new(LawKind::Lrd { delta_m: -1.0, beta: 0.0 }).unwrap_err();
+        assert_eq!(e.param, "law.delta_m");
+        assert!(Law::new(LawKind::Passive { fraction: f64::NAN }).is_err());
+        let e = LawKind::from_name("fuzzy").unwrap_err();
+        assert!(e.to_string().contains("rakheja-sankar"), "{e}");
+        let e = LawKind::from_name("rs").unwrap().with_param("gamma", 0.5).unwrap_err();
+        assert!(e.to_string().contains("beta"), "{e}");
+    }
+
+    #[test]
+    fn quadrants_match_polar_rules() {
+        // eq. 3-14: R-S is zeta_max in Q1 and Q3, beta elsewhere.
+        assert_eq!(LawKind::RakhejaSankar { beta: 0.2 }.quadrant_fractions(), Some([1.0, 0.2, 1.0, 0.2]));
+        // The quadrant fractions agree with what decide() does on a point in each quadrant.
+        let k = LawKind::Nrs { beta: 0.1, gamma: 0.7 };
+        let q = k.quadrant_fractions().unwrap();
+        let signs = [(1, -1), (-1, -1), (-1, 1), (1, 1)];
+        for (i, (sx, sv)) in signs.into_iter().enumerate() {
+            assert!((decide(k, st(sx, sv)).fraction - q[i]).abs() < 1e-15, "quadrant {}", i + 1);
+        }
+    }
+}

@@ -1,0 +1,27 @@
+//! Pure control math for rig.
+//!
+//! Everything here is a deterministic, allocation-free state machine once constructed: no I/O, no clock
+//! (time enters only as sample timestamps), no heap use in any `update`/`decide`. The same code runs in
+//! the real-time loop, in lockstep simulation and in log replay, and gives bit-identical outputs for
+//! identical inputs.
+//!
+//! The cycle these pieces form: `Estimator` -> [`States`] -> [`Law`] -> [`Demand`] -> `CurrentMap`
+//! (-> optional `ShapingFilter`) -> current.
+
+pub mod averaging;
+pub mod current_map;
+pub mod error;
+pub mod estimator;
+pub mod filters;
+pub mod laws;
+pub mod shaping;
+mod states;
+
+pub use error::ParamError;
+pub use laws::{Law, LawKind};
+pub use states::{Branch, Demand, States};
+
+// Estimator, current map and shaping filter.
+pub use current_map::{CurrentMap, CurrentMapConfig, DamperTable};
+pub use estimator::{truth_states, Estimator, EstimatorConfig, EstimatorKind};
+pub use shaping::{ShapingConfig, ShapingFilter};

@@ -1,0 +1,253 @@
+//! Command-line interface of the `rig` binary.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context};
+use clap::{Args, Parser, Subcommand};
+use controllers::LawKind;
+
+use crate::cycle::SignSource;
+use crate::sweep::{Axis, SweepConfig};
+
+/// rig: a real-time control daemon for semi-active suspension test rigs.
+#[derive(Debug, Parser)]
+#[command(name = "rig", version, about, propagate_version = true)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run a stepped-sine sweep on the simulated rig in lockstep and report transmissibility figures.
+    Sweep(SweepArgs),
+    /// Print method-of-averaging predictions (eta, lambda versus r) and their RMS figures.
+    Predict(PredictArgs),
+    /// Measure lockstep simulation speed (and compare with the numpy baseline when available).
+    Bench(BenchArgs),
+}
+
+/// `rig sweep` options. Options override the config file, which overrides the defaults.
+#[derive(Debug, Args)]
+pub struct SweepArgs {
+    /// Sweep config (TOML; see docs/config.md). Without it the defaults apply.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Comma-separated laws: passive, rakheja-sankar (rs), nrs, skyhook, groundhook, lrd.
+    #[arg(long, value_delimiter = ',')]
+    pub laws: Vec<String>,
+    /// beta for every law that has it.
+    #[arg(long)]
+    pub beta: Option<f64>,
+    /// Gamma for N-R-S.
+    #[arg(long)]
+    pub gamma: Option<f64>,
+    /// Points in Hz as START:STOP:STEP or a comma-separated list.
+    #[arg(long, conflicts_with = "r")]
+    pub hz: Option<String>,
+    /// Points in r = w / w_n as START:STOP:STEP or a comma-separated list.
+    #[arg(long)]
+    pub r: Option<String>,
+    /// Base amplitude Y, mm.
+    #[arg(long)]
+    pub amplitude_mm: Option<f64>,
+    /// Damper model: ideal, mr, bouc-wen.
+    #[arg(long)]
+    pub damper: Option<String>,
+    /// zeta_max of the ideal damper.
+    #[arg(long)]
+    pub zeta_max: Option<f64>,
+    /// 90 % response time of the ideal damper, ms.
+    #[arg(long)]
+    pub response_time_ms: Option<f64>,
+    /// Maximum current I_max (limits and linear current map), A.
+    #[arg(long)]
+    pub i_max: Option<f64>,
+    /// Sensor model: ideal or realistic.
+    #[arg(long)]
+    pub sensors: Option<String>,
+    /// Sign source: estimator (high-pass sign estimator) or truth (the plant's true states).
+    #[arg(long)]
+    pub signs: Option<String>,
+    /// Settling time per point, s.
+    #[arg(long)]
+    pub settle: Option<f64>,
+    /// Measured window per point, s.
+    #[arg(long)]
+    pub measure: Option<f64>,
+    /// Seed of the simulated sensors.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Write the results as JSON here (schema: docs/sweep-json.md).
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Write an SVG plot of eta and lambda versus r here.
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// No progress bar and no table (JSON and plot are still written).
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// `rig predict` options.
+#[derive(Debug, Args)]
+pub struct PredictArgs {
+    /// zeta_max.
+    #[arg(long, default_value_t = 0.8)]
+    pub zeta: f64,
+    /// beta.
+    #[arg(long, default_value_t = 0.0)]
+    pub beta: f64,
+    /// Gamma (N-R-S).
+    #[arg(long, default_value_t = 0.7)]
+    pub gamma: f64,
+    /// Lower end of the RMS range.
+    #[arg(long, default_value_t = 0.0)]
+    pub r_min: f64,
+    /// Upper end of the RMS range (exclusive).
+    #[arg(long, default_value_t = 12.0)]
+    pub r_max: f64,
+    /// Grid step of the RMS sum (eq. 3-22).
+    #[arg(long, default_value_t = 0.01)]
+    pub dr: f64,
+    /// Step of the printed curve table (0 = no curve table).
+    #[arg(long, default_value_t = 0.5)]
+    pub table_step: f64,
+    /// Print JSON instead of tables.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `rig bench` options.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// Simulated seconds per single-simulation measurement.
+    #[arg(long, default_value_t = 20.0)]
+    pub seconds: f64,
+    /// Points of the sweep comparison against numpy (0 skips it).
+    #[arg(long, default_value_t = 200)]
+    pub sweep_points: usize,
+    /// Simulated seconds per sweep point in the numpy comparison.
+    #[arg(long, default_value_t = 2.0)]
+    pub sweep_seconds: f64,
+    /// Path of the numpy baseline script.
+    #[arg(long, default_value = "bench/numpy_sweep.py")]
+    pub numpy_script: PathBuf,
+}
+
+/// Parse `START:STOP:STEP` (inclusive of STOP within half a step) or `a,b,c`.
+pub fn parse_points(spec: &str, what: &str) -> anyhow::Result<Vec<f64>> {
+    let num = |s: &str| -> anyhow::Result<f64> {
+        let v: f64 = s.trim().parse().with_context(|| format!("--{what}: '{s}' is not a number"))?;
+        if !v.is_finite() {
+            bail!("--{what}: '{s}' is not a finite number");
+        }
+        Ok(v)
+    };
+    if spec.contains(':') {
+        let parts: Vec<&str> = spec.split(':').collect();
+        if parts.len() != 3 {
+            bail!("--{what} '{spec}': expected START:STOP:STEP, e.g. 5:15:0.5");
+        }
+        let (a, b, step) = (num(parts[0])?, num(parts[1])?, num(parts[2])?);
+        if step <= 0.0 || b < a {
+            bail!("--{what} '{spec}': need STEP > 0 and STOP >= START");
+        }
+        let n = ((b - a) / step + 0.5).floor() as usize;
+        if n > 100_000 {
+            bail!("--{what} '{spec}': {n} points is too many (at most 100000)");
+        }
+        Ok((0..=n).map(|i| a + i as f64 * step).collect())
+    } else {
+        spec.split(',').filter(|s| !s.trim().is_empty()).map(num).collect()
+    }
+}
+
+impl SweepArgs {
+    /// The sweep config these options describe.
+    pub fn to_config(&self) -> anyhow::Result<SweepConfig> {
+        let mut cfg = match &self.config {
+            Some(path) => {
+                let text = std::fs::read_to_string(path)
+                    .with_context(|| format!("reading sweep config {}", path.display()))?;
+                toml::from_str::<SweepConfig>(&text)
+                    .map_err(|e| anyhow::anyhow!("sweep config {}: {e}", path.display()))?
+            }
+            None => SweepConfig::default(),
+        };
+        if let Some(d) = &self.damper {
+            cfg.sim.damper = sim_hal::DamperConfig::from_name(d).map_err(|e| anyhow::anyhow!("--damper: {e}"))?;
+        }
+        if let Some(i) = self.i_max {
+            cfg.cycle.limits.i_max_a = i;
+            cfg.cycle.current_map = controllers::current_map::CurrentMapConfig::Linear { i_max_a: i };
+            cfg.sim.damper.set_i_max(i);
+        }
+        if let Some(z) = self.zeta_max {
+            cfg.sim.damper.set_zeta_max(z).map_err(|e| anyhow::anyhow!("--zeta-max: {e}"))?;
+        }
+        if let Some(t) = self.response_time_ms {
+            cfg.sim.damper.set_response_time(t * 1e-3).map_err(|e| anyhow::anyhow!("--response-time-ms: {e}"))?;
+        }
+        if let Some(s) = &self.sensors {
+            cfg.sim.sensors = match s.as_str() {
+                "ideal" => sim_hal::SensorsConfig::ideal(),
+                "realistic" => sim_hal::SensorsConfig::realistic(),
+                other => bail!("--sensors '{other}': must be ideal or realistic"),
+            };
+        }
+        if let Some(s) = &self.signs {
+            cfg.cycle.signs = match s.as_str() {
+                "estimator" => SignSource::Estimator,
+                "truth" => SignSource::Truth,
+                other => bail!("--signs '{other}': must be estimator or truth"),
+            };
+        }
+        if !self.laws.is_empty() {
+            cfg.laws = self
+                .laws
+                .iter()
+                .map(|n| LawKind::from_name(n.trim()).map_err(|e| anyhow::anyhow!("--laws: {e}")))
+                .collect::<anyhow::Result<_>>()?;
+        }
+        for law in &mut cfg.laws {
+            if let Some(b) = self.beta {
+                if law.param_names().contains(&"beta") {
+                    *law = law.with_param("beta", b).map_err(|e| anyhow::anyhow!("--beta: {e}"))?;
+                }
+            }
+            if let Some(g) = self.gamma {
+                if law.param_names().contains(&"gamma") {
+                    *law = law.with_param("gamma", g).map_err(|e| anyhow::anyhow!("--gamma: {e}"))?;
+                }
+            }
+        }
+        if let Some(spec) = &self.hz {
+            cfg.axis = Axis::Hz;
+            cfg.points = parse_points(spec, "hz")?;
+        }
+        if let Some(spec) = &self.r {
+            cfg.axis = Axis::R;
+            cfg.points = parse_points(spec, "r")?;
+        }
+        if let Some(a) = self.amplitude_mm {
+            cfg.amplitude_m = a * 1e-3;
+        }
+        if let Some(s) = self.settle {
+            cfg.settle_s = s;
+        }
+        if let Some(m) = self.measure {
+            cfg.measure_s = m;
+        }
+        if let Some(seed) = self.seed {
+            cfg.sim.seed = seed;
+        }
+        cfg.validate().map_err(|e| anyhow::anyhow!("sweep: {e}"))?;
+        Ok(cfg)
+    }
+}

@@ -1,0 +1,174 @@
+//! The one control cycle every runner drives (design.md, "The cycle"):
+//!
+//! ```text
+//! Sample -> Estimator -> States -> Law -> Demand -> CurrentMap -> (Shaping) -> Safety -> current
+//! ```
+//!
+//! The real-time runner, the lockstep simulation and log replay all call [`Cycle::step`] and get
+//! bit-identical outputs for identical inputs. `step` allocates nothing and never panics.
+
+use controllers::current_map::{CurrentMap, CurrentMapConfig};
+use controllers::estimator::{Estimator, EstimatorConfig};
+use controllers::shaping::{ShapingConfig, ShapingFilter};
+use controllers::{Demand, Law, LawKind, ParamError, States};
+use hal::Sample;
+
+use crate::safety::{FailCause, LimitsConfig, Safety, SafetyEvent};
+
+/// Where the laws get their signs from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SignSource {
+    /// The high-pass sign estimator on the measured signals (the only choice on a real rig).
+    #[default]
+    Estimator,
+    /// The simulated plant's true states (lockstep simulation only; the thesis's idealised analysis).
+    Truth,
+}
+
+/// Everything the cycle is built from.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CycleConfig {
+    /// The law and its parameters.
+    pub law: LawKind,
+    /// Estimator settings.
+    pub estimator: EstimatorConfig,
+    /// Damping fraction -> current.
+    pub current_map: CurrentMapConfig,
+    /// Optional response-time shaping of the command (thesis 3.3).
+    pub shaping: ShapingConfig,
+    /// Current limits and fail-safe.
+    pub limits: LimitsConfig,
+    /// Sign source for the laws.
+    pub signs: SignSource,
+}
+
+impl Default for CycleConfig {
+    fn default() -> Self {
+        let limits = LimitsConfig::default();
+        Self {
+            law: LawKind::Nrs { beta: 0.0, gamma: 0.7 },
+            estimator: EstimatorConfig::default(),
+            current_map: CurrentMapConfig::Linear { i_max_a: limits.i_max_a },
+            shaping: ShapingConfig::default(),
+            limits,
+            signs: SignSource::Estimator,
+        }
+    }
+}
+
+/// What one cycle decided, for the record and the HAL.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct CycleOutput {
+    /// The states the law saw.
+    pub states: States,
+    /// The law's demand (before mapping and safety).
+    pub demand: Demand,
+    /// Current requested by map and shaping, before the safety stage, A.
+    pub requested_a: f64,
+    /// Final current command written to the HAL, A.
+    pub current_a: f64,
+    /// Why the cycle is in fail-safe, if it is.
+    pub fail_safe: Option<FailCause>,
+    /// Safety transition this cycle, if any.
+    pub event: Option<SafetyEvent>,
+}
+
+/// The cycle's state: estimator, law, map, shaping and safety.
+#[derive(Debug, Clone)]
+pub struct Cycle {
+    estimator: Estimator,
+    law: Law,
+    map: CurrentMap,
+    shaping: Option<ShapingFilter>,
+    safety: Safety,
+    signs: SignSource,
+}
+
+impl Cycle {
+    /// Validate `cfg` and build the cycle for a nominal period of `period_s`.
+    pub fn new(cfg: &CycleConfig, period_s: f64) -> Result<Cycle, ParamError> {
+        let safety = Safety::new(cfg.limits)?;
+        let map = CurrentMap::new(&cfg.current_map)?;
+        if map.i_max() > cfg.limits.i_max_a * (1.0 + 1e-12) {
+            return Err(ParamError::new(
+                "current_map.i_max_a",
+                map.i_max(),
+                format!("must not exceed limits.i_max_a = {}", cfg.limits.i_max_a),
+            ));
+        }
+        let shaping = if cfg.shaping.enabled { Some(ShapingFilter::new(&cfg.shaping)?) } else { None };
+        Ok(Cycle {
+            estimator: Estimator::new(&cfg.estimator, period_s)?,
+            law: Law::new(cfg.law)?,
+            map,
+            shaping,
+            safety,
+            signs: cfg.signs,
+        })
+    }
+
+    /// The law in force.
+    pub fn law(&self) -> &Law {
+        &self.law
+    }
+
+    /// Replace the law at a cycle boundary; the estimator keeps its state (bumpless switch).
+    pub fn set_law(&mut self, law: Law) {
+        self.law = law;
+    }
+
+    /// The safety stage (limits, current fail-safe cause).
+    pub fn safety(&self) -> &Safety {
+        &self.safety
+    }
+
+    /// Run one cycle. `sample` is what the HAL read (or `None` if the read failed); `truth` are the true
+    /// states from a simulated plant, used only when the sign source is [`SignSource::Truth`];
+    /// `external_fault` lets the runner force fail-safe (overrun policy, operator).
+    pub fn step(
+        &mut self,
+        sample: Option<&Sample>,
+        truth: Option<&States>,
+        external_fault: Option<FailCause>,
+    ) -> CycleOutput {
+        let mut out = CycleOutput::default();
+        let t_ns = sample.map_or(0, |s| s.t_ns);
+        let mut fault = external_fault;
+        match sample {
+            None => {
+                fault = fault.or(Some(FailCause::HalError));
+                self.estimator.reset();
+            }
+            Some(s) if !s.core_usable() => {
+                fault = fault.or(Some(FailCause::BadSample));
+                // A gap in the data invalidates the filters' memory: re-settle before trusting them.
+                self.estimator.reset();
+            }
+            Some(s) => {
+                let est = self.estimator.update(s.t_ns, s.a_base.value, s.a_mass.value, s.x_rel.value);
+                out.states = match (self.signs, truth) {
+                    (SignSource::Truth, Some(t)) => *t,
+                    (SignSource::Truth, None) => States { valid: false, ..est },
+                    (SignSource::Estimator, _) => est,
+                };
+                if !out.states.valid {
+                    fault = fault.or(Some(FailCause::EstimatorSettling));
+                }
+            }
+        }
+        out.demand = self.law.decide(&out.states);
+        let fraction = out.demand.fraction.clamp(0.0, 1.0);
+        let mut requested = self.map.current(fraction, out.states.v_rel);
+        if let Some(f) = self.shaping.as_mut() {
+            requested = f.apply(t_ns, requested / self.map.i_max()) * self.map.i_max();
+        }
+        out.requested_a = requested;
+        let (current, event) = self.safety.apply(t_ns, requested, fault);
+        out.current_a = current;
+        out.event = event;
+        out.fail_safe = self.safety.cause();
+        out
+    }
+}

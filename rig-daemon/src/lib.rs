@@ -1,0 +1,16 @@
+//! The rig daemon's library: the control cycle, its runners, sweeps, analysis and the CLI commands.
+//!
+//! See docs/architecture.md for how the crates fit together.
+
+pub mod analysis;
+pub mod bench;
+pub mod cli;
+pub mod commands;
+pub mod cycle;
+pub mod lockstep;
+pub mod plot;
+pub mod predict;
+pub mod record;
+pub mod report;
+pub mod safety;
+pub mod sweep;

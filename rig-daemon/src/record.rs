@@ -1,0 +1,65 @@
+//! The fixed-size per-cycle record every runner produces (the RT thread pushes it into a bounded
+//! channel; lockstep runs hand it to analysis). `Copy`, no heap: it can cross threads without allocating.
+
+use controllers::{Branch, States};
+use hal::{Sample, SignalStatus};
+
+use crate::cycle::CycleOutput;
+use crate::safety::FailCause;
+
+/// One control cycle, as logged.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Record {
+    /// Cycle index k (deadline t0 + k T).
+    pub cycle: u64,
+    /// Sample time, ns.
+    pub t_ns: u64,
+    /// Measured base acceleration, m/s^2.
+    pub a_base: f64,
+    /// Measured mass acceleration, m/s^2.
+    pub a_mass: f64,
+    /// Measured relative displacement, m.
+    pub x_rel: f64,
+    /// Measured damper force, N (NaN when absent).
+    pub force: f64,
+    /// Status of a_base, a_mass, x_rel, force.
+    pub status: [SignalStatus; 4],
+    /// Estimated states the law used.
+    pub states: States,
+    /// Law id (see `LawKind::id`).
+    pub law_id: u8,
+    /// Branch that fired.
+    pub branch: Branch,
+    /// Damping fraction demanded.
+    pub fraction: f64,
+    /// Current requested before safety, A.
+    pub requested_a: f64,
+    /// Current written, A.
+    pub current_a: f64,
+    /// Fail-safe cause, if in fail-safe.
+    pub fail_safe: Option<FailCause>,
+}
+
+impl Record {
+    /// Assemble the record of cycle `k`.
+    #[inline]
+    pub fn new(k: u64, sample: Option<&Sample>, law_id: u8, out: &CycleOutput) -> Record {
+        let s = sample.copied().unwrap_or_default();
+        Record {
+            cycle: k,
+            t_ns: s.t_ns,
+            a_base: s.a_base.value,
+            a_mass: s.a_mass.value,
+            x_rel: s.x_rel.value,
+            force: if s.force.status == SignalStatus::Missing { f64::NAN } else { s.force.value },
+            status: [s.a_base.status, s.a_mass.status, s.x_rel.status, s.force.status],
+            states: out.states,
+            law_id,
+            branch: out.demand.branch,
+            fraction: out.demand.fraction,
+            requested_a: out.requested_a,
+            current_a: out.current_a,
+            fail_safe: out.fail_safe,
+        }
+    }
+}
