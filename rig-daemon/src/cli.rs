@@ -22,7 +22,7 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Run a stepped-sine sweep on the simulated rig in lockstep and report transmissibility figures.
-    Sweep(SweepArgs),
+    Sweep(Box<SweepArgs>),
     /// Print method-of-averaging predictions (eta, lambda versus r) and their RMS figures.
     Predict(PredictArgs),
     /// Measure lockstep simulation speed (and compare with the numpy baseline when available).
@@ -31,6 +31,7 @@ pub enum Command {
 
 /// `rig sweep` options. Options override the config file, which overrides the defaults.
 #[derive(Debug, Args)]
+#[command(allow_negative_numbers = true)]
 pub struct SweepArgs {
     /// Sweep config (TOML; see docs/config.md). Without it the defaults apply.
     #[arg(long)]
@@ -96,6 +97,7 @@ pub struct SweepArgs {
 
 /// `rig predict` options.
 #[derive(Debug, Args)]
+#[command(allow_negative_numbers = true)]
 pub struct PredictArgs {
     /// zeta_max.
     #[arg(long, default_value_t = 0.8)]

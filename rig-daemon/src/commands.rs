@@ -44,6 +44,11 @@ fn sweep(a: &SweepArgs) -> anyhow::Result<()> {
             sim_s / wall
         );
     }
+    for path in a.json.iter().chain(a.plot.iter()) {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        }
+    }
     if let Some(path) = &a.json {
         let text = serde_json::to_string_pretty(&res)?;
         std::fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))?;

@@ -147,11 +147,13 @@ impl Cycle {
                 self.estimator.reset();
             }
             Some(s) => {
-                let est = self.estimator.update(s.t_ns, s.a_base.value, s.a_mass.value, s.x_rel.value);
                 out.states = match (self.signs, truth) {
+                    // The estimator's output would be ignored: skip its cost in idealised runs.
                     (SignSource::Truth, Some(t)) => *t,
-                    (SignSource::Truth, None) => States { valid: false, ..est },
-                    (SignSource::Estimator, _) => est,
+                    (SignSource::Truth, None) => States { valid: false, ..Default::default() },
+                    (SignSource::Estimator, _) => {
+                        self.estimator.update(s.t_ns, s.a_base.value, s.a_mass.value, s.x_rel.value)
+                    }
                 };
                 if !out.states.valid {
                     fault = fault.or(Some(FailCause::EstimatorSettling));

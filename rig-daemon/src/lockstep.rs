@@ -14,10 +14,10 @@ use crate::record::Record;
 #[derive(Debug, thiserror::Error)]
 pub enum LockstepError {
     /// A cycle parameter is out of range.
-    #[error("{0}")]
+    #[error(transparent)]
     Param(#[from] ParamError),
     /// A simulation parameter is out of range.
-    #[error("{0}")]
+    #[error(transparent)]
     Sim(#[from] SimError),
 }
 

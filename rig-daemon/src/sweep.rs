@@ -163,10 +163,10 @@ pub struct SweepResult {
 #[derive(Debug, thiserror::Error)]
 pub enum SweepError {
     /// Bad configuration.
-    #[error("{0}")]
+    #[error(transparent)]
     Param(#[from] ParamError),
     /// Bad rig or cycle configuration.
-    #[error("{0}")]
+    #[error(transparent)]
     Lockstep(#[from] LockstepError),
 }
 
@@ -255,11 +255,10 @@ pub fn run_point(cfg: &SweepConfig, law: &LawKind, point_index: usize, p: f64) -
     // A whole number of excitation periods, so the harmonic basis is close to orthogonal.
     let periods = (cfg.measure_s * f).floor().max(1.0);
     let n = (periods / f / period_s).round() as u64;
-    let t0 = settle as f64 * period_s;
-    let mut fit = HarmonicFit::<2>::new(f);
+    let mut fit = HarmonicFit::<2>::uniform(f, settle as f64 * period_s, period_s);
     let (mut isum, mut fs_count) = (0.0, 0u64);
     run.run(n, |s| {
-        fit.push(s.truth.t_s - t0, [s.truth.x_rel, s.truth.a_mass]);
+        fit.push_next([s.truth.x_rel, s.truth.a_mass]);
         isum += s.record.current_a;
         fs_count += s.record.fail_safe.is_some() as u64;
     });

@@ -75,7 +75,7 @@ fn estimator_meets_sign_and_phase_targets() {
         if q.phase_deg.abs() > phase_limit {
             failures.push(format!("{f} Hz: phase error {:.2} deg (limit {phase_limit})", q.phase_deg));
         }
-        if !(q.settle_s < 1.0) {
+        if q.settle_s.is_nan() || q.settle_s >= 1.0 {
             failures.push(format!("{f} Hz: estimator valid only after {} s", q.settle_s));
         }
     }

@@ -33,6 +33,8 @@ pub struct Fit {
 #[derive(Debug, Clone)]
 pub struct HarmonicFit<const S: usize> {
     omega: f64,
+    /// Uniform sampling: (theta0, delta) of theta_k = theta0 + k delta, and the running phasor.
+    uniform: Option<Uniform>,
     ata: SMatrix<f64, NB, NB>,
     aty: [SVector<f64, NB>; S],
     yy: [f64; S],
@@ -40,17 +42,114 @@ pub struct HarmonicFit<const S: usize> {
     n: usize,
 }
 
+#[derive(Debug, Clone, Copy)]
+struct Uniform {
+    theta0: f64,
+    delta: f64,
+    /// e^{i theta_k} for the next sample.
+    re: f64,
+    im: f64,
+    /// e^{i delta}.
+    step_re: f64,
+    step_im: f64,
+}
+
+/// Re-anchor the running phasor with an exact sin_cos this often, so rounding never accumulates.
+const REANCHOR: usize = 1024;
+
 impl<const S: usize> HarmonicFit<S> {
-    /// A fit of harmonics of `freq_hz`.
+    /// A fit of harmonics of `freq_hz` for samples at arbitrary times ([`HarmonicFit::push`]).
     pub fn new(freq_hz: f64) -> Self {
         Self {
             omega: 2.0 * std::f64::consts::PI * freq_hz,
+            uniform: None,
             ata: SMatrix::zeros(),
             aty: [SVector::zeros(); S],
             yy: [0.0; S],
             max_abs: [0.0; S],
             n: 0,
         }
+    }
+
+    /// A fit for samples at t0_s + k dt_s, k = 0, 1, ..., added with [`HarmonicFit::push_next`].
+    pub fn uniform(freq_hz: f64, t0_s: f64, dt_s: f64) -> Self {
+        let mut f = Self::new(freq_hz);
+        let (theta0, delta) = (f.omega * t0_s, f.omega * dt_s);
+        let (im, re) = theta0.sin_cos();
+        let (step_im, step_re) = delta.sin_cos();
+        f.uniform = Some(Uniform { theta0, delta, re, im, step_re, step_im });
+        f
+    }
+
+    /// Add the next uniformly spaced sample (only for fits made with [`HarmonicFit::uniform`]; ignored
+    /// otherwise).
+    #[inline]
+    pub fn push_next(&mut self, y: [f64; S]) {
+        let Some(u) = self.uniform.as_mut() else { return };
+        let (s1, c1) = (u.im, u.re);
+        let (mut s, mut c) = (s1, c1);
+        for (m, &v) in y.iter().enumerate() {
+            self.aty[m][0] += v;
+            self.yy[m] += v * v;
+            self.max_abs[m] = self.max_abs[m].max(v.abs());
+        }
+        for k in 0..HARMONICS {
+            for (m, &v) in y.iter().enumerate() {
+                self.aty[m][1 + 2 * k] += c * v;
+                self.aty[m][2 + 2 * k] += s * v;
+            }
+            (s, c) = (s * c1 + c * s1, c * c1 - s * s1);
+        }
+        self.n += 1;
+        if self.n.is_multiple_of(REANCHOR) {
+            let (im, re) = (u.theta0 + self.n as f64 * u.delta).sin_cos();
+            (u.re, u.im) = (re, im);
+        } else {
+            (u.re, u.im) = (u.re * u.step_re - u.im * u.step_im, u.re * u.step_im + u.im * u.step_re);
+        }
+    }
+
+    /// Gram matrix of a uniform fit in closed form: products of harmonics reduce to sums of cos and sin
+    /// of m theta_k (m = 0..=14), each a geometric series.
+    fn uniform_gram(&self, u: &Uniform) -> SMatrix<f64, NB, NB> {
+        let n = self.n as f64;
+        // sums[m] = sum_k e^{i m theta_k} as (re, im).
+        let mut sums = [(0.0, 0.0); 2 * HARMONICS + 1];
+        for (m, slot) in sums.iter_mut().enumerate() {
+            let m = m as f64;
+            let (si, co) = (m * u.theta0).sin_cos();
+            let half = 0.5 * m * u.delta;
+            let den = half.sin();
+            // sum_{k<N} e^{i m delta k} = e^{i m delta (N-1)/2} sin(N m delta/2) / sin(m delta/2)
+            let (mag, ph) = if den.abs() < 1e-12 { (n, 0.0) } else { ((n * half).sin() / den, half * (n - 1.0)) };
+            let (ps, pc) = ph.sin_cos();
+            *slot = (mag * (co * pc - si * ps), mag * (co * ps + si * pc));
+        }
+        let c = |m: i64| sums[m.unsigned_abs() as usize].0;
+        let s = |m: i64| m.signum() as f64 * sums[m.unsigned_abs() as usize].1;
+        // Basis index -> (harmonic a, is_sin); index 0 is the constant (a = 0, cos).
+        let kind = |i: usize| -> (i64, bool) {
+            if i == 0 {
+                (0, false)
+            } else {
+                (((i - 1) / 2 + 1) as i64, (i - 1) % 2 == 1)
+            }
+        };
+        let mut g = SMatrix::<f64, NB, NB>::zeros();
+        for i in 0..NB {
+            for j in i..NB {
+                let ((a, sa), (b, sb)) = (kind(i), kind(j));
+                let v = match (sa, sb) {
+                    (false, false) => 0.5 * (c(a - b) + c(a + b)),
+                    (true, true) => 0.5 * (c(a - b) - c(a + b)),
+                    (false, true) => 0.5 * (s(a + b) + s(b - a)),
+                    (true, false) => 0.5 * (s(a + b) + s(a - b)),
+                };
+                g[(i, j)] = v;
+                g[(j, i)] = v;
+            }
+        }
+        g
     }
 
     /// Add one sample at time `t_s` (seconds on the excitation's clock).
@@ -66,15 +165,14 @@ impl<const S: usize> HarmonicFit<S> {
             (s, c) = (s * c1 + c * s1, c * c1 - s * s1);
         }
         // Upper triangle only; mirrored in solve().
-        for i in 0..NB {
-            let pi = phi[i];
-            for j in i..NB {
-                self.ata[(i, j)] += pi * phi[j];
+        for (i, &pi) in phi.iter().enumerate() {
+            for (j, &pj) in phi.iter().enumerate().skip(i) {
+                self.ata[(i, j)] += pi * pj;
             }
         }
         for (m, &v) in y.iter().enumerate() {
-            for i in 0..NB {
-                self.aty[m][i] += phi[i] * v;
+            for (acc, &p) in self.aty[m].iter_mut().zip(phi.iter()) {
+                *acc += p * v;
             }
             self.yy[m] += v * v;
             self.max_abs[m] = self.max_abs[m].max(v.abs());
@@ -97,20 +195,25 @@ impl<const S: usize> HarmonicFit<S> {
         if self.n < 4 * NB {
             return None;
         }
-        let mut a = self.ata;
-        for i in 0..NB {
-            for j in 0..i {
-                a[(i, j)] = a[(j, i)];
+        let a = match &self.uniform {
+            Some(u) => self.uniform_gram(u),
+            None => {
+                let mut a = self.ata;
+                for i in 0..NB {
+                    for j in 0..i {
+                        a[(i, j)] = a[(j, i)];
+                    }
+                }
+                a
             }
-        }
+        };
         let chol = a.cholesky()?;
         let mut out = [Fit::default(); S];
-        for m in 0..S {
+        for (m, f) in out.iter_mut().enumerate() {
             let theta = chol.solve(&self.aty[m]);
             // Residual energy: y'y - 2 theta'A'y + theta'A'A theta = y'y - theta'A'y at the optimum.
             let explained = theta.dot(&self.aty[m]);
             let res = (self.yy[m] - explained).max(0.0) / self.n as f64;
-            let f = &mut out[m];
             f.mean = theta[0];
             for k in 0..HARMONICS {
                 let (a, b) = (theta[1 + 2 * k], theta[2 + 2 * k]);
@@ -152,6 +255,39 @@ mod tests {
         // 0.2 sin -> rms 0.1414, less what the basis absorbs of a non-orthogonal window.
         assert!((r.residual_rms - 0.2 / 2f64.sqrt()).abs() < 0.02, "{r:?}");
         assert_eq!(r.max_abs, max);
+    }
+
+    #[test]
+    fn uniform_fast_path_equals_general_fit() {
+        let f = 11.37;
+        let w = 2.0 * std::f64::consts::PI * f;
+        let (t0, dt) = (3.25, 5e-4);
+        let mut slow = HarmonicFit::<2>::new(f);
+        let mut fast = HarmonicFit::<2>::uniform(f, t0, dt);
+        for k in 0..9000 {
+            let t = t0 + k as f64 * dt;
+            let y = [
+                0.1 + (w * t).sin() + 0.3 * (5.0 * w * t + 1.0).cos() + 0.05 * (1.3 * w * t).sin(),
+                -(2.0 * w * t).cos(),
+            ];
+            slow.push(t, y);
+            fast.push_next(y);
+        }
+        let (a, b) = (slow.solve().unwrap(), fast.solve().unwrap());
+        for m in 0..2 {
+            assert!((a[m].mean - b[m].mean).abs() < 1e-9);
+            for k in 0..HARMONICS {
+                assert!((a[m].amplitude[k] - b[m].amplitude[k]).abs() < 1e-9, "signal {m} harmonic {}", k + 1);
+            }
+            assert!(
+                (a[m].residual_rms - b[m].residual_rms).abs() < 1e-6,
+                "{} vs {}",
+                a[m].residual_rms,
+                b[m].residual_rms
+            );
+            assert_eq!(a[m].max_abs, b[m].max_abs);
+        }
+        assert!((b[0].amplitude[4] - 0.3).abs() < 1e-3 && (b[1].amplitude[1] - 1.0).abs() < 1e-3);
     }
 
     #[test]

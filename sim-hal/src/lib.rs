@@ -1,0 +1,244 @@
+//! The simulated rig: a 1-DOF base-excited bed with a controllable damper, behind [`hal::Rig`].
+//!
+//! # The model
+//! - **Plant** ([`plant`]): sprung mass m on a spring k over a shaker table whose motion y(t) is
+//!   prescribed ([`Excitation`]): m x'' + F + k x_r = 0, x_r = x - y (thesis eq. 1-1 to 1-4), integrated in
+//!   relative coordinates with classic RK4 at a fixed sub-step (`physics_step_ns`, default 50 us = 10 per
+//!   500 us control period).
+//! - **Damper** ([`DamperConfig`]): the thesis's ideal switched viscous damper (with an optional
+//!   first-order lag on zeta), an algebraic MR model, or Spencer's modified Bouc-Wen model; the MR models
+//!   sit behind a current driver and a field lag.
+//! - **Sensors** ([`SensorsConfig`]): accelerometers on base and mass, a string pot on x_r and an
+//!   optional load cell, through a 14-bit DAQ, converted back with the nominal calibration; or the exact
+//!   truth with [`SensorsConfig::ideal`].
+//!
+//! # The cycle
+//! [`hal::Rig::read`] samples the sensors at the current time t = k period_ns. [`hal::Rig::write`]
+//! holds the commanded current for one period (zero-order hold) and advances the plant by exactly one
+//! period. [`SimRig::truth`] is the exact state at the current time, i.e. at the instant the next (or
+//! last, if no write came since) sample is taken.
+//!
+//! A non-finite or negative commanded current is applied as 0 A (the daemon clamps anyway; the sim must
+//! not poison its state). [`hal::Command::shaker`] is ignored: the shaker-drive output of the HAL comes
+//! later; the base motion is the configured excitation, switchable with [`SimRig::set_excitation`].
+//!
+//! # Determinism and speed
+//! Same config and seed give the same bits (on one platform): the only randomness is the sensor noise,
+//! `Xoshiro256PlusPlus::seed_from_u64(seed)` through a ziggurat, drawn in a fixed order. `read` and
+//! `write` never allocate or panic. The ideal-damper path calls no transcendental function per RK4
+//! stage: sine base motion is one table-based sin/cos per period rotated by precomputed phasors
+//! ([`excitation`]), lags use precomputed decay factors, one RK4 sub-step is an affine map, and on a
+//! constant-frequency sine the whole period's sub-steps are applied as one precomputed map ([`plant`]).
+//! `cargo run -p sim-hal --release --example plant_speed` measures simulated seconds per wall second.
+//! The MR models run the plain stage-by-stage RK4 (`tanh` per stage), two orders of magnitude slower.
+
+#![warn(missing_docs)]
+
+pub mod config;
+pub mod damper;
+pub mod driver;
+pub mod error;
+pub mod excitation;
+mod noise;
+pub mod plant;
+pub mod sensors;
+
+#[cfg(test)]
+mod tests;
+
+use hal::{Command, HalError, Rig, Sample};
+
+pub use config::SimConfig;
+pub use damper::{BoucWenConfig, DamperConfig, IdealDamperConfig, MrDamperConfig};
+pub use driver::DriverConfig;
+pub use error::SimError;
+pub use excitation::{BaseMotion, Excitation};
+pub use plant::PlantConfig;
+pub use sensors::{AccelerometerConfig, DaqConfig, LoadCellConfig, SensorsConfig, StringPotConfig};
+
+use damper::Damper;
+use excitation::BaseDrive;
+use plant::{NoSink, Plant};
+use sensors::{Physical, Sensors};
+
+/// The exact state of the simulated bed at one instant.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Truth {
+    /// Time, s.
+    pub t_s: f64,
+    /// Base displacement y, m.
+    pub y: f64,
+    /// Base velocity y', m/s.
+    pub v_base: f64,
+    /// Base acceleration y'', m/s^2.
+    pub a_base: f64,
+    /// Relative displacement x_r = x - y, m.
+    pub x_rel: f64,
+    /// Relative velocity x_r', m/s.
+    pub v_rel: f64,
+    /// Absolute mass acceleration x'', m/s^2.
+    pub a_mass: f64,
+    /// Damper force, N (> 0 opposes positive x_r').
+    pub force: f64,
+    /// Current out of the driver (ideal damper: the applied command), A.
+    pub current: f64,
+    /// Effective damping ratio (ideal damper); NaN for the MR models.
+    pub zeta: f64,
+}
+
+/// The simulated rig.
+#[derive(Debug, Clone)]
+pub struct SimRig {
+    cfg: SimConfig,
+    plant: Plant,
+    damper: Damper,
+    drive: BaseDrive,
+    sensors: Sensors,
+    /// y'' at the 2N+1 RK4 evaluation points of the period being integrated.
+    acc: Vec<f64>,
+    /// Base motion at the current time.
+    base: BaseMotion,
+    time_ns: u64,
+    /// When the current excitation started, ns.
+    exc_t0_ns: u64,
+    /// Bumped by every `set_excitation`, so cached plant maps of an old drive are never reused.
+    drive_gen: u64,
+}
+
+impl SimRig {
+    /// Validate `cfg` and build the rig at t = 0 with the damper at 0 A.
+    pub fn new(cfg: &SimConfig) -> Result<SimRig, SimError> {
+        cfg.validate()?;
+        let n_sub = cfg.substeps() as usize;
+        let h = cfg.physics_step_ns as f64 * 1e-9;
+        let plant = Plant::new(&cfg.plant, cfg.initial_x_rel_m, cfg.initial_v_rel_mps, h, n_sub);
+        let mut damper = Damper::new(&cfg.damper, cfg.plant.mass_kg, cfg.plant.omega_n(), h);
+        damper.set_command(0.0);
+        let base = cfg.excitation.motion(0.0);
+        let force = damper.force_now(plant.x, plant.v);
+        let initial = Physical { a_base: base.a, a_mass: plant.a_mass(force), x_rel: plant.x, force };
+        let sensors = Sensors::new(&cfg.sensors, cfg.seed, cfg.period_ns as f64 * 1e-9, h, initial);
+        Ok(SimRig {
+            cfg: cfg.clone(),
+            plant,
+            damper,
+            drive: BaseDrive::new(&cfg.excitation, cfg.period_ns, cfg.physics_step_ns),
+            sensors,
+            acc: vec![0.0; 2 * n_sub + 1],
+            base,
+            time_ns: 0,
+            exc_t0_ns: 0,
+            drive_gen: 0,
+        })
+    }
+
+    /// The exact state at the current time (the time of the last or next sample).
+    pub fn truth(&self) -> Truth {
+        let (x, v) = (self.plant.x, self.plant.v);
+        let force = self.damper.force_now(x, v);
+        Truth {
+            t_s: self.time_ns as f64 * 1e-9,
+            y: self.base.y,
+            v_base: self.base.v,
+            a_base: self.base.a,
+            x_rel: x,
+            v_rel: v,
+            a_mass: self.plant.a_mass(force),
+            force,
+            current: self.damper.current(),
+            zeta: self.damper.zeta(),
+        }
+    }
+
+    /// Switch to excitation `e` now, keeping the plant's relative state and the time; the new
+    /// excitation's clock starts at 0 now. If its y or y' at t = 0 differ from the old ones the base
+    /// jumps (x_r and x_r' are what is kept). Allocates: call it between cycles, not inside one.
+    pub fn set_excitation(&mut self, e: Excitation) -> Result<(), SimError> {
+        e.validate(self.cfg.period_ns)?;
+        self.drive = BaseDrive::new(&e, self.cfg.period_ns, self.cfg.physics_step_ns);
+        self.base = e.motion(0.0);
+        self.exc_t0_ns = self.time_ns;
+        self.drive_gen += 1;
+        self.cfg.excitation = e;
+        Ok(())
+    }
+
+    /// Current time, ns since start.
+    pub fn time_ns(&self) -> u64 {
+        self.time_ns
+    }
+
+    /// Time on the current excitation's clock, s.
+    pub fn excitation_time_s(&self) -> f64 {
+        self.time_ns.wrapping_sub(self.exc_t0_ns) as f64 * 1e-9
+    }
+
+    /// Step of a running stepped sine (see [`Excitation::current_step`]).
+    pub fn current_step(&self) -> Option<usize> {
+        self.drive.excitation().current_step(self.excitation_time_s())
+    }
+
+    /// The damper's effective current now (after driver and field lag), A; for the ideal damper the
+    /// current equivalent of its lagged zeta.
+    pub fn effective_current(&self) -> f64 {
+        self.damper.effective_current()
+    }
+
+    /// The configuration the rig runs (with the excitation last set).
+    pub fn config(&self) -> &SimConfig {
+        &self.cfg
+    }
+}
+
+impl Rig for SimRig {
+    /// Sample every sensor at the current time.
+    #[inline]
+    fn read(&mut self) -> Result<Sample, HalError> {
+        let (x, v) = (self.plant.x, self.plant.v);
+        let force = self.damper.force_now(x, v);
+        let phys = Physical { a_base: self.base.a, a_mass: self.plant.a_mass(force), x_rel: x, force };
+        let [a_base, a_mass, x_rel, force] = self.sensors.read(phys);
+        Ok(Sample { t_ns: self.time_ns, a_base, a_mass, x_rel, force })
+    }
+
+    /// Hold `cmd.current` for one period and advance the plant by exactly `period_ns`.
+    #[inline]
+    fn write(&mut self, cmd: &Command) -> Result<(), HalError> {
+        let i = if cmd.current.is_finite() && cmd.current > 0.0 { cmd.current } else { 0.0 };
+        self.damper.set_command(i);
+        let t0 = self.time_ns.wrapping_sub(self.exc_t0_ns);
+        self.time_ns = self.time_ns.wrapping_add(self.cfg.period_ns);
+        let plant = &mut self.plant;
+        // Fast path: ideal damper on a constant-frequency sine (or at rest), through period maps.
+        if let Damper::Ideal(d) = &mut self.damper {
+            if let Some(a) = self.drive.anchor(t0) {
+                let key = (self.drive_gen, a.seg);
+                let anchor = (a.s0, a.c0);
+                let done = if self.sensors.ideal {
+                    plant.advance_map(d, key, anchor, &self.drive, &mut self.acc, &mut NoSink)
+                } else {
+                    plant.advance_map(d, key, anchor, &self.drive, &mut self.acc, &mut self.sensors.poles)
+                };
+                if done {
+                    self.base = a.end;
+                    return Ok(());
+                }
+            }
+        }
+        self.base = self.drive.fill(t0, &mut self.acc);
+        let acc = &self.acc;
+        match (&mut self.damper, self.sensors.ideal) {
+            (Damper::Ideal(d), true) => plant.advance_linear(d, acc, &mut NoSink),
+            (Damper::Ideal(d), false) => plant.advance_linear(d, acc, &mut self.sensors.poles),
+            (Damper::Mr(d), true) => plant.advance_nonlinear(d, acc, &mut NoSink),
+            (Damper::Mr(d), false) => plant.advance_nonlinear(d, acc, &mut self.sensors.poles),
+            (Damper::BoucWen(d), true) => plant.advance_nonlinear(d, acc, &mut NoSink),
+            (Damper::BoucWen(d), false) => plant.advance_nonlinear(d, acc, &mut self.sensors.poles),
+        }
+        Ok(())
+    }
+
+    fn period_ns(&self) -> u64 {
+        self.cfg.period_ns
+    }
+}

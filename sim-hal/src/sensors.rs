@@ -1,0 +1,365 @@
+//! Sensor and DAQ models: what the real HAL would hand the daemon for the simulated bed.
+//!
+//! Each signal goes physical value -> transducer -> volts -> DAQ code -> back to SI with the *nominal*
+//! calibration (sensitivity only, as the real HAL does), so bias, non-linearity, noise, bandwidth and
+//! quantisation all show up in the reading:
+//!
+//! 1. bandwidth (accelerometers): a single pole run at the physics sub-step rate on the physical value;
+//! 2. bias (SI units) is added;
+//! 3. the transducer saturates at its range (a reading there is `OutOfRange`);
+//! 4. non-linearity (string pot): a smooth quadratic bow e(x) = x + NL FS (x / R)^2, with FS the full
+//!    travel and R half of it. The nominal calibration is the tangent at mid-stroke, so the error is 0
+//!    at the centre and NL FS (0.25 % of 305 mm = 0.76 mm) at either end;
+//! 5. volts = e x sensitivity, plus Gaussian noise: the transducer's noise (accelerometers: density x
+//!    sqrt(fs / 2) at the control rate fs) and the DAQ's (in LSB) are independent, so they are drawn as
+//!    one normal with the combined variance, one draw per channel and sample;
+//! 6. the DAQ rounds to `bits` over +/- `range_v` (code 0 .. 2^bits - 1, 0 V = code 2^(bits-1)) and
+//!    clips at its rails; a code at either rail is `OutOfRange`;
+//! 7. SI = (code LSB - range_v) / nominal sensitivity.
+//!
+//! Noise draws are made in a fixed order each sample (base, mass, string pot, load cell when enabled)
+//! from one seeded generator (xoshiro256++ through a ziggurat, see `noise`), so a run is
+//! bit-reproducible from `seed`.
+//! The `ideal` preset bypasses all of this: readings are the exact truth, always `Fresh`, and the
+//! generator is never touched.
+
+use hal::{Signal, SignalStatus};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{finite, non_negative, positive, SimError};
+use crate::noise::Gaussian;
+use crate::plant::SubstepSink;
+
+/// Standard gravity, m/s^2 (accelerometer g).
+pub const STANDARD_GRAVITY: f64 = 9.80665;
+
+/// A piezo/MEMS accelerometer (reference.md section 6).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AccelerometerConfig {
+    /// Measuring range, +/- g.
+    pub range_g: f64,
+    /// Sensitivity, V/g.
+    pub sensitivity_v_per_g: f64,
+    /// Noise spectral density, g/sqrt(Hz).
+    pub noise_density_g_per_rthz: f64,
+    /// Single-pole bandwidth, Hz; 0 = unlimited.
+    pub bandwidth_hz: f64,
+    /// Zero-g offset, g.
+    pub bias_g: f64,
+}
+
+impl Default for AccelerometerConfig {
+    /// +/-10 g, 100 mV/g, 200 ug/sqrt(Hz), 500 Hz, +20 mg.
+    fn default() -> Self {
+        Self {
+            range_g: 10.0,
+            sensitivity_v_per_g: 0.1,
+            noise_density_g_per_rthz: 200e-6,
+            bandwidth_hz: 500.0,
+            bias_g: 0.02,
+        }
+    }
+}
+
+/// The string potentiometer on x_r (the "LVDT" of the docs), mounted at mid-travel.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StringPotConfig {
+    /// Full travel, m (centred: +/- half of it around x_r = 0).
+    pub range_m: f64,
+    /// Sensitivity, V/m (33 mV/mm = 33 V/m).
+    pub sensitivity_v_per_m: f64,
+    /// Non-linearity as a fraction of full scale (maximum deviation, at the ends of travel).
+    pub nonlinearity_fs: f64,
+    /// Noise, m rms.
+    pub noise_rms_m: f64,
+}
+
+impl Default for StringPotConfig {
+    /// 305 mm, 33 mV/mm, 0.25 % FS, 0.05 mm rms.
+    fn default() -> Self {
+        Self { range_m: 0.305, sensitivity_v_per_m: 33.0, nonlinearity_fs: 0.0025, noise_rms_m: 5e-5 }
+    }
+}
+
+/// An optional load cell in series with the damper (the real bed has none).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LoadCellConfig {
+    /// Whether the sample carries a force signal (`Missing` when false).
+    pub enabled: bool,
+    /// Measuring range, +/- N.
+    pub range_n: f64,
+    /// Sensitivity, V/N.
+    pub sensitivity_v_per_n: f64,
+    /// Noise, N rms.
+    pub noise_rms_n: f64,
+    /// Zero offset, N.
+    pub bias_n: f64,
+}
+
+impl Default for LoadCellConfig {
+    /// Present, +/-500 N, 10 mV/N, 0.05 N rms, no offset.
+    fn default() -> Self {
+        Self { enabled: true, range_n: 500.0, sensitivity_v_per_n: 0.01, noise_rms_n: 0.05, bias_n: 0.0 }
+    }
+}
+
+/// The analog input (Sensoray 626: 14 bit, +/-10 V).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DaqConfig {
+    /// Resolution, bits.
+    pub bits: u32,
+    /// Input range, +/- V.
+    pub range_v: f64,
+    /// Input noise, LSB rms.
+    pub noise_lsb_rms: f64,
+}
+
+impl Default for DaqConfig {
+    /// 14 bit, +/-10 V, 1.5 LSB rms.
+    fn default() -> Self {
+        Self { bits: 14, range_v: 10.0, noise_lsb_rms: 1.5 }
+    }
+}
+
+impl DaqConfig {
+    /// One code step, V.
+    pub fn lsb_v(&self) -> f64 {
+        2.0 * self.range_v / (1u64 << self.bits.min(62)) as f64
+    }
+}
+
+/// All sensors of the bed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensorsConfig {
+    /// Return the exact truth (no noise, bias, lag, quantisation or rails); the rest is ignored.
+    pub ideal: bool,
+    /// Accelerometer on the base (shaker table).
+    pub base_accel: AccelerometerConfig,
+    /// Accelerometer on the sprung mass.
+    pub mass_accel: AccelerometerConfig,
+    /// Relative displacement sensor.
+    pub string_pot: StringPotConfig,
+    /// Damper force sensor.
+    pub load_cell: LoadCellConfig,
+    /// The DAQ all of them go through.
+    pub daq: DaqConfig,
+}
+
+impl Default for SensorsConfig {
+    /// [`SensorsConfig::realistic`].
+    fn default() -> Self {
+        Self::realistic()
+    }
+}
+
+impl SensorsConfig {
+    /// Exact truth, no RNG: for science runs and speed.
+    pub fn ideal() -> Self {
+        Self { ideal: true, ..Self::realistic() }
+    }
+
+    /// The reference.md section 6 figures: base accelerometer bias +20 mg, mass -30 mg.
+    pub fn realistic() -> Self {
+        Self {
+            ideal: false,
+            base_accel: AccelerometerConfig { bias_g: 0.02, ..AccelerometerConfig::default() },
+            mass_accel: AccelerometerConfig { bias_g: -0.03, ..AccelerometerConfig::default() },
+            string_pot: StringPotConfig::default(),
+            load_cell: LoadCellConfig::default(),
+            daq: DaqConfig::default(),
+        }
+    }
+
+    /// Check the fields.
+    pub fn validate(&self) -> Result<(), SimError> {
+        for (name, a) in [("sensors.base_accel", &self.base_accel), ("sensors.mass_accel", &self.mass_accel)] {
+            positive(&format!("{name}.range_g"), a.range_g)?;
+            positive(&format!("{name}.sensitivity_v_per_g"), a.sensitivity_v_per_g)?;
+            non_negative(&format!("{name}.noise_density_g_per_rthz"), a.noise_density_g_per_rthz)?;
+            non_negative(&format!("{name}.bandwidth_hz"), a.bandwidth_hz)?;
+            finite(&format!("{name}.bias_g"), a.bias_g)?;
+        }
+        let p = &self.string_pot;
+        positive("sensors.string_pot.range_m", p.range_m)?;
+        positive("sensors.string_pot.sensitivity_v_per_m", p.sensitivity_v_per_m)?;
+        non_negative("sensors.string_pot.nonlinearity_fs", p.nonlinearity_fs)?;
+        non_negative("sensors.string_pot.noise_rms_m", p.noise_rms_m)?;
+        let l = &self.load_cell;
+        positive("sensors.load_cell.range_n", l.range_n)?;
+        positive("sensors.load_cell.sensitivity_v_per_n", l.sensitivity_v_per_n)?;
+        non_negative("sensors.load_cell.noise_rms_n", l.noise_rms_n)?;
+        finite("sensors.load_cell.bias_n", l.bias_n)?;
+        if !(2..=24).contains(&self.daq.bits) {
+            return Err(SimError::param("sensors.daq.bits", self.daq.bits, "must be in 2..=24"));
+        }
+        positive("sensors.daq.range_v", self.daq.range_v)?;
+        non_negative("sensors.daq.noise_lsb_rms", self.daq.noise_lsb_rms)
+    }
+}
+
+/// The physical quantities a sample measures.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct Physical {
+    pub(crate) a_base: f64,
+    pub(crate) a_mass: f64,
+    pub(crate) x_rel: f64,
+    pub(crate) force: f64,
+}
+
+/// One transducer, in SI.
+#[derive(Debug, Clone, Copy)]
+struct Channel {
+    sens: f64,
+    inv_sens: f64,
+    bias: f64,
+    range: f64,
+    /// Quadratic bow coefficient, 1/m (0 for linear transducers).
+    bow: f64,
+    /// Combined transducer + DAQ noise, V rms.
+    sigma_v: f64,
+}
+
+/// The accelerometers' bandwidth poles, advanced at every physics sub-step.
+#[derive(Debug, Clone)]
+pub(crate) struct AccelPoles {
+    pub(crate) base: f64,
+    pub(crate) mass: f64,
+    kb: f64,
+    km: f64,
+}
+
+impl SubstepSink for AccelPoles {
+    const ACTIVE: bool = true;
+    #[inline]
+    fn push(&mut self, a_base: f64, a_mass: f64) {
+        self.base += self.kb * (a_base - self.base);
+        self.mass += self.km * (a_mass - self.mass);
+    }
+    #[inline]
+    fn gains(&self) -> (f64, f64) {
+        (self.kb, self.km)
+    }
+    #[inline]
+    fn state(&self) -> (f64, f64) {
+        (self.base, self.mass)
+    }
+    #[inline]
+    fn set_state(&mut self, base: f64, mass: f64) {
+        (self.base, self.mass) = (base, mass);
+    }
+}
+
+/// Pole gain 1 - exp(-2 pi fc h) (exact for a held input), 1 = no filter.
+fn pole_gain(fc: f64, h: f64) -> f64 {
+    if fc > 0.0 {
+        -(-std::f64::consts::TAU * fc * h).exp_m1()
+    } else {
+        1.0
+    }
+}
+
+/// Runtime sensor chain.
+#[derive(Debug, Clone)]
+pub(crate) struct Sensors {
+    pub(crate) ideal: bool,
+    load_cell: bool,
+    ch: [Channel; 4],
+    lsb: f64,
+    inv_lsb: f64,
+    rail_v: f64,
+    max_code: i64,
+    gauss: Gaussian,
+    pub(crate) poles: AccelPoles,
+}
+
+impl Sensors {
+    /// Build for control period `period_s` and sub-step `h` (s), filters settled on `initial`.
+    pub(crate) fn new(cfg: &SensorsConfig, seed: u64, period_s: f64, h: f64, initial: Physical) -> Self {
+        let lsb = cfg.daq.lsb_v();
+        let daq_sigma = cfg.daq.noise_lsb_rms * lsb;
+        let combine = |s: f64| (s * s + daq_sigma * daq_sigma).sqrt();
+        let half_band = (0.5 / period_s).sqrt();
+        let accel = |a: &AccelerometerConfig| {
+            let sens = a.sensitivity_v_per_g / STANDARD_GRAVITY;
+            Channel {
+                sens,
+                inv_sens: 1.0 / sens,
+                bias: a.bias_g * STANDARD_GRAVITY,
+                range: a.range_g * STANDARD_GRAVITY,
+                bow: 0.0,
+                sigma_v: combine(a.noise_density_g_per_rthz * half_band * a.sensitivity_v_per_g),
+            }
+        };
+        let p = &cfg.string_pot;
+        let half = 0.5 * p.range_m;
+        let pot = Channel {
+            sens: p.sensitivity_v_per_m,
+            inv_sens: 1.0 / p.sensitivity_v_per_m,
+            bias: 0.0,
+            range: half,
+            bow: p.nonlinearity_fs * p.range_m / (half * half),
+            sigma_v: combine(p.noise_rms_m * p.sensitivity_v_per_m),
+        };
+        let l = &cfg.load_cell;
+        let cell = Channel {
+            sens: l.sensitivity_v_per_n,
+            inv_sens: 1.0 / l.sensitivity_v_per_n,
+            bias: l.bias_n,
+            range: l.range_n,
+            bow: 0.0,
+            sigma_v: combine(l.noise_rms_n * l.sensitivity_v_per_n),
+        };
+        Self {
+            ideal: cfg.ideal,
+            load_cell: cfg.load_cell.enabled,
+            ch: [accel(&cfg.base_accel), accel(&cfg.mass_accel), pot, cell],
+            lsb,
+            inv_lsb: 1.0 / lsb,
+            rail_v: cfg.daq.range_v,
+            max_code: (1i64 << cfg.daq.bits.min(62)) - 1,
+            gauss: Gaussian::new(seed),
+            poles: AccelPoles {
+                base: initial.a_base,
+                mass: initial.a_mass,
+                kb: pole_gain(cfg.base_accel.bandwidth_hz, h),
+                km: pole_gain(cfg.mass_accel.bandwidth_hz, h),
+            },
+        }
+    }
+
+    /// One channel through transducer and DAQ.
+    #[inline]
+    fn convert(&mut self, i: usize, phys: f64) -> Signal {
+        let c = self.ch[i];
+        let noise = self.gauss.next() * c.sigma_v;
+        let x = phys + c.bias;
+        let saturated = x.is_nan() || x.abs() >= c.range;
+        let x = x.max(-c.range).min(c.range);
+        let volts = (x + c.bow * x * x) * c.sens + noise;
+        // Round half up; `as` saturates and maps NaN to 0, so every input lands on a valid code.
+        let code = (((volts + self.rail_v) * self.inv_lsb + 0.5) as i64).clamp(0, self.max_code);
+        let at_rail = code == 0 || code == self.max_code;
+        let value = (code as f64 * self.lsb - self.rail_v) * c.inv_sens;
+        let status = if saturated || at_rail { SignalStatus::OutOfRange } else { SignalStatus::Fresh };
+        Signal { value, status }
+    }
+
+    /// Read all four signals: a_base, a_mass, x_rel, force. Never allocates.
+    #[inline]
+    pub(crate) fn read(&mut self, truth: Physical) -> [Signal; 4] {
+        if self.ideal {
+            let f = if self.load_cell { Signal::fresh(truth.force) } else { Signal::missing() };
+            return [Signal::fresh(truth.a_base), Signal::fresh(truth.a_mass), Signal::fresh(truth.x_rel), f];
+        }
+        let a_base = self.convert(0, self.poles.base);
+        let a_mass = self.convert(1, self.poles.mass);
+        let x_rel = self.convert(2, truth.x_rel);
+        let f = if self.load_cell { self.convert(3, truth.force) } else { Signal::missing() };
+        [a_base, a_mass, x_rel, f]
+    }
+}
