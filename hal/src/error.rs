@@ -1,7 +1,7 @@
 //! Errors a backend reports to the runner. Any of them moves the loop to the fail-safe current.
 
 /// A HAL failure. Messages name the device or signal so the operator knows what to check.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 pub enum HalError {
     /// The device or interface is gone or refused an operation.
     #[error("device {device}: {reason}")]

@@ -63,3 +63,31 @@ impl Record {
         }
     }
 }
+
+/// Timing of one real-time cycle (all times ns on CLOCK_MONOTONIC). Lockstep runs leave it zero.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Timing {
+    /// Cycle index k.
+    pub cycle: u64,
+    /// The cycle's deadline t0 + k T.
+    pub deadline_ns: u64,
+    /// When the thread woke for it.
+    pub woke_ns: u64,
+    /// When its work (read, step, write, push) ended.
+    pub end_ns: u64,
+    /// Overruns so far (cycles that ended after the next deadline).
+    pub overruns: u64,
+    /// Deadlines skipped so far.
+    pub missed: u64,
+}
+
+impl Timing {
+    /// Wake latency woke - deadline, ns (negative if the clock woke early).
+    pub fn latency_ns(&self) -> i64 {
+        self.woke_ns as i64 - self.deadline_ns as i64
+    }
+    /// Execution time end - woke, ns.
+    pub fn exec_ns(&self) -> u64 {
+        self.end_ns.saturating_sub(self.woke_ns)
+    }
+}

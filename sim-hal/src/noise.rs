@@ -52,16 +52,23 @@ fn tables() -> &'static Tables {
 }
 
 /// A seeded N(0, 1) source.
-#[derive(Debug, Clone)]
+#[derive(Clone)]
 pub(crate) struct Gaussian {
     rng: Xoshiro256PlusPlus,
+    /// The shared tables, fetched once here (built off the RT path) so a draw does no `OnceLock` check.
+    t: &'static Tables,
+}
+
+impl std::fmt::Debug for Gaussian {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Gaussian").field("rng", &self.rng).finish_non_exhaustive()
+    }
 }
 
 impl Gaussian {
     /// A generator seeded from `seed`.
     pub(crate) fn new(seed: u64) -> Self {
-        tables(); // build off the RT path
-        Self { rng: Xoshiro256PlusPlus::seed_from_u64(seed) }
+        Self { rng: Xoshiro256PlusPlus::seed_from_u64(seed), t: tables() }
     }
 
     /// Uniform in (0, 1].
@@ -71,9 +78,9 @@ impl Gaussian {
     }
 
     /// The next standard normal value.
-    #[inline]
+    #[inline(always)]
     pub(crate) fn next(&mut self) -> f64 {
-        let t = tables();
+        let t = self.t;
         let hz = self.rng.next_u64() as i64;
         let iz = (hz as usize) & (LAYERS - 1);
         if hz.unsigned_abs() < t.k[iz] {
@@ -85,7 +92,7 @@ impl Gaussian {
     /// Wedge and tail of the ziggurat (about 1.2 % of draws).
     #[cold]
     fn slow(&mut self, mut hz: i64, mut iz: usize) -> f64 {
-        let t = tables();
+        let t = self.t;
         loop {
             let x = hz as f64 * t.w[iz];
             if iz == 0 {

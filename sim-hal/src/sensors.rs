@@ -211,17 +211,44 @@ pub(crate) struct Physical {
     pub(crate) force: f64,
 }
 
-/// One transducer, in SI.
+/// One transducer and its DAQ input, with every factor precomputed so a conversion is a handful of
+/// multiply-adds and no division: `code = round(x k1 + x^2 k2 + n kn + off)` for the clamped SI value x
+/// and a standard normal n, then `SI = code q - r0`.
 #[derive(Debug, Clone, Copy)]
 struct Channel {
-    sens: f64,
-    inv_sens: f64,
     bias: f64,
     range: f64,
-    /// Quadratic bow coefficient, 1/m (0 for linear transducers).
-    bow: f64,
-    /// Combined transducer + DAQ noise, V rms.
-    sigma_v: f64,
+    /// sens / LSB: codes per SI unit.
+    k1: f64,
+    /// bow sens / LSB (0 for linear transducers).
+    k2: f64,
+    /// Combined transducer + DAQ noise, LSB rms.
+    kn: f64,
+    /// range_v / LSB: the code of 0 V.
+    off: f64,
+    /// LSB / sens: SI per code.
+    q: f64,
+    /// range_v / sens: SI of code 0, negated.
+    r0: f64,
+}
+
+impl Channel {
+    /// A transducer of sensitivity `sens` (V per SI unit), `bias` and `range` (SI), quadratic bow
+    /// coefficient `bow` (1/SI) and noise `sigma_v` (V rms), through a DAQ of step `lsb` and rails
+    /// +/- `rail_v` (V).
+    fn new(sens: f64, bias: f64, range: f64, bow: f64, sigma_v: f64, lsb: f64, rail_v: f64) -> Self {
+        let inv_lsb = 1.0 / lsb;
+        Channel {
+            bias,
+            range,
+            k1: sens * inv_lsb,
+            k2: bow * sens * inv_lsb,
+            kn: sigma_v * inv_lsb,
+            off: rail_v * inv_lsb,
+            q: lsb / sens,
+            r0: rail_v / sens,
+        }
+    }
 }
 
 /// The accelerometers' bandwidth poles, advanced at every physics sub-step.
@@ -254,6 +281,9 @@ impl SubstepSink for AccelPoles {
     }
 }
 
+/// 1.5 2^52: adding and subtracting it rounds a value in [0, 2^51) to the nearest integer.
+const ROUND: f64 = 6_755_399_441_055_744.0;
+
 /// Pole gain 1 - exp(-2 pi fc h) (exact for a held input), 1 = no filter.
 fn pole_gain(fc: f64, h: f64) -> f64 {
     if fc > 0.0 {
@@ -269,10 +299,8 @@ pub(crate) struct Sensors {
     pub(crate) ideal: bool,
     load_cell: bool,
     ch: [Channel; 4],
-    lsb: f64,
-    inv_lsb: f64,
-    rail_v: f64,
-    max_code: i64,
+    /// The top code, 2^bits - 1 (exact in f64).
+    max_code: f64,
     gauss: Gaussian,
     pub(crate) poles: AccelPoles,
 }
@@ -284,44 +312,25 @@ impl Sensors {
         let daq_sigma = cfg.daq.noise_lsb_rms * lsb;
         let combine = |s: f64| (s * s + daq_sigma * daq_sigma).sqrt();
         let half_band = (0.5 / period_s).sqrt();
+        let rail = cfg.daq.range_v;
         let accel = |a: &AccelerometerConfig| {
+            let sigma = combine(a.noise_density_g_per_rthz * half_band * a.sensitivity_v_per_g);
             let sens = a.sensitivity_v_per_g / STANDARD_GRAVITY;
-            Channel {
-                sens,
-                inv_sens: 1.0 / sens,
-                bias: a.bias_g * STANDARD_GRAVITY,
-                range: a.range_g * STANDARD_GRAVITY,
-                bow: 0.0,
-                sigma_v: combine(a.noise_density_g_per_rthz * half_band * a.sensitivity_v_per_g),
-            }
+            Channel::new(sens, a.bias_g * STANDARD_GRAVITY, a.range_g * STANDARD_GRAVITY, 0.0, sigma, lsb, rail)
         };
         let p = &cfg.string_pot;
         let half = 0.5 * p.range_m;
-        let pot = Channel {
-            sens: p.sensitivity_v_per_m,
-            inv_sens: 1.0 / p.sensitivity_v_per_m,
-            bias: 0.0,
-            range: half,
-            bow: p.nonlinearity_fs * p.range_m / (half * half),
-            sigma_v: combine(p.noise_rms_m * p.sensitivity_v_per_m),
-        };
+        let bow = p.nonlinearity_fs * p.range_m / (half * half);
+        let pot_sigma = combine(p.noise_rms_m * p.sensitivity_v_per_m);
+        let pot = Channel::new(p.sensitivity_v_per_m, 0.0, half, bow, pot_sigma, lsb, rail);
         let l = &cfg.load_cell;
-        let cell = Channel {
-            sens: l.sensitivity_v_per_n,
-            inv_sens: 1.0 / l.sensitivity_v_per_n,
-            bias: l.bias_n,
-            range: l.range_n,
-            bow: 0.0,
-            sigma_v: combine(l.noise_rms_n * l.sensitivity_v_per_n),
-        };
+        let cell_sigma = combine(l.noise_rms_n * l.sensitivity_v_per_n);
+        let cell = Channel::new(l.sensitivity_v_per_n, l.bias_n, l.range_n, 0.0, cell_sigma, lsb, rail);
         Self {
             ideal: cfg.ideal,
             load_cell: cfg.load_cell.enabled,
             ch: [accel(&cfg.base_accel), accel(&cfg.mass_accel), pot, cell],
-            lsb,
-            inv_lsb: 1.0 / lsb,
-            rail_v: cfg.daq.range_v,
-            max_code: (1i64 << cfg.daq.bits.min(62)) - 1,
+            max_code: ((1u64 << cfg.daq.bits.min(52)) - 1) as f64,
             gauss: Gaussian::new(seed),
             poles: AccelPoles {
                 base: initial.a_base,
@@ -332,20 +341,24 @@ impl Sensors {
         }
     }
 
-    /// One channel through transducer and DAQ.
-    #[inline]
+    /// One channel through transducer and DAQ: one normal draw, then a few multiply-adds, compares
+    /// and selects (each clamp one `minsd`/`maxsd`), no division, no libm call, no float-to-int cast.
+    #[inline(always)]
     fn convert(&mut self, i: usize, phys: f64) -> Signal {
         let c = self.ch[i];
-        let noise = self.gauss.next() * c.sigma_v;
+        let noise = self.gauss.next();
         let x = phys + c.bias;
-        let saturated = x.is_nan() || x.abs() >= c.range;
-        let x = x.max(-c.range).min(c.range);
-        let volts = (x + c.bow * x * x) * c.sens + noise;
-        // Round half up; `as` saturates and maps NaN to 0, so every input lands on a valid code.
-        let code = (((volts + self.rail_v) * self.inv_lsb + 0.5) as i64).clamp(0, self.max_code);
-        let at_rail = code == 0 || code == self.max_code;
-        let value = (code as f64 * self.lsb - self.rail_v) * c.inv_sens;
-        let status = if saturated || at_rail { SignalStatus::OutOfRange } else { SignalStatus::Fresh };
+        let saturated = !(x.abs() < c.range); // NaN included
+        let x = if x > -c.range { x } else { -c.range }; // NaN -> -range
+        let x = if x < c.range { x } else { c.range };
+        let raw = x * c.k1 + x * x * c.k2 + noise * c.kn + c.off;
+        // Clip to the rails, then round to the nearest code by the 2^52 trick (exact below 2^52).
+        let raw = if raw < self.max_code { raw } else { self.max_code };
+        let raw = if raw > 0.0 { raw } else { 0.0 };
+        let code = (raw + ROUND) - ROUND;
+        let at_rail = !(code > 0.0 && code < self.max_code);
+        let value = code * c.q - c.r0;
+        let status = if saturated | at_rail { SignalStatus::OutOfRange } else { SignalStatus::Fresh };
         Signal { value, status }
     }
 

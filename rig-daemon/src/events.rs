@@ -1,0 +1,111 @@
+//! Events: everything that changes the loop's state, produced on the RT thread as fixed-size values and
+//! turned into text (foxglove.Log on `/rig/events`) by the logger thread.
+
+use controllers::LawKind;
+use hal::HalError;
+
+use crate::record::{Record, Timing};
+use crate::safety::{FailCause, SafetyEvent};
+
+/// Severity, as foxglove.Log levels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum Level {
+    /// Debug detail.
+    Debug = 1,
+    /// Normal operation.
+    Info = 2,
+    /// Something degraded but handled.
+    Warning = 3,
+    /// Something failed.
+    Error = 4,
+    /// The run cannot go on.
+    Fatal = 5,
+}
+
+/// What happened. `Copy` and fixed-size: made on the RT thread without allocating.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum EventKind {
+    /// The loop started (first cycle).
+    Started {
+        /// True when running with real-time scheduling, false when best-effort.
+        realtime: bool,
+    },
+    /// A safety transition (fail-safe entered or left, clamping).
+    Safety(SafetyEvent),
+    /// The HAL returned an error.
+    Hal(HalError),
+    /// A cycle ended after the next deadline; `missed` deadlines were skipped.
+    Overrun {
+        /// Deadlines skipped.
+        missed: u64,
+        /// Execution time of the late cycle, ns.
+        exec_ns: u64,
+    },
+    /// The overrun policy moved the loop to fail-safe (N consecutive overruns).
+    OverrunFailSafe {
+        /// Consecutive overruns that tripped it.
+        consecutive: u64,
+    },
+    /// The overrun policy stops the run (M overruns in total).
+    OverrunStop {
+        /// Total overruns.
+        total: u64,
+    },
+    /// Records could not be queued for the logger (channel full) since the last such event.
+    LogDrops {
+        /// Records dropped since the previous report.
+        dropped: u64,
+    },
+    /// The law or its parameters changed at this cycle boundary.
+    LawChanged(LawKind),
+    /// A stop was requested (signal number, or 0 for the configured duration / an internal stop).
+    Stopping {
+        /// The signal, 0 if none.
+        signal: i32,
+    },
+}
+
+impl EventKind {
+    /// The severity the logger gives it.
+    pub fn level(&self) -> Level {
+        match self {
+            EventKind::Started { realtime: true } | EventKind::LawChanged(_) | EventKind::Stopping { .. } => Level::Info,
+            EventKind::Started { realtime: false } => Level::Warning,
+            EventKind::Safety(SafetyEvent::Leave) => Level::Info,
+            EventKind::Safety(SafetyEvent::Enter(FailCause::EstimatorSettling)) => Level::Info,
+            EventKind::Safety(_) | EventKind::Overrun { .. } | EventKind::LogDrops { .. } => Level::Warning,
+            EventKind::Hal(_) | EventKind::OverrunFailSafe { .. } => Level::Error,
+            EventKind::OverrunStop { .. } => Level::Fatal,
+        }
+    }
+}
+
+/// An event at a cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Event {
+    /// Cycle index.
+    pub cycle: u64,
+    /// Time, ns (the cycle's sample time).
+    pub t_ns: u64,
+    /// What happened.
+    pub kind: EventKind,
+}
+
+/// What the RT thread sends to the logger: fixed-size, `Copy`, no heap.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LogMsg {
+    /// One cycle: the record (-> `/rig/state`) and its timing (-> `/rig/timing`).
+    Cycle(Record, Timing),
+    /// An event (-> `/rig/events`).
+    Event(Event),
+    /// The law in force changed (-> `/rig/params`); also sent once at start.
+    Params {
+        /// Cycle at which it takes effect.
+        cycle: u64,
+        /// Time, ns.
+        t_ns: u64,
+        /// The law and its parameters.
+        law: LawKind,
+    },
+}

@@ -1,0 +1,4 @@
+//! The MCAP logger (being written).
+
+mod config;
+pub use config::LogConfig;
