@@ -122,6 +122,15 @@ pub fn run(a: &BenchArgs) -> anyhow::Result<()> {
     if a.sweep_points > 0 {
         sweep_vs_numpy(a, &truth_cycle)?;
     }
+    if a.log_records > 0 {
+        let dir = std::env::temp_dir();
+        let best = (0..3).map(|_| crate::log::bench_throughput(&dir, a.log_records)).fold(0.0, f64::max);
+        println!(
+            "\nlogger: {} records through push -> MCAP file (zstd, flushed, closed), best of 3: {best:.0} records/s = {:.0} x the 2 kHz load",
+            a.log_records,
+            best / 2000.0
+        );
+    }
     Ok(())
 }
 

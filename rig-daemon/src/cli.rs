@@ -27,6 +27,34 @@ pub enum Command {
     Predict(PredictArgs),
     /// Measure lockstep simulation speed (and compare with the numpy baseline when available).
     Bench(BenchArgs),
+    /// Run the real-time daemon: the control loop on a SCHED_FIFO thread against the configured backend.
+    ///
+    /// Exit codes: 0 stopped by SIGTERM/SIGINT or after the duration; 1 run-time failure; 2 bad config or
+    /// start-up error; 3 stopped by the overrun policy; 4 real-time setup refused with rt.on_refused = "fail".
+    Run(RunArgs),
+    /// Check a daemon config without running it: prints "ok: <what it would run>" or the error (exit 2).
+    CheckConfig(CheckConfigArgs),
+}
+
+/// `rig run` options.
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// Daemon config (TOML; see docs/config.md, "Daemon config").
+    #[arg(long)]
+    pub config: PathBuf,
+    /// Stop after this many seconds (overrides rt.duration_s; 0 = until signalled).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Also write the run summary as JSON here.
+    #[arg(long)]
+    pub summary_json: Option<PathBuf>,
+}
+
+/// `rig check-config` options.
+#[derive(Debug, Args)]
+pub struct CheckConfigArgs {
+    /// Daemon config to check.
+    pub file: PathBuf,
 }
 
 /// `rig sweep` options. Options override the config file, which overrides the defaults.
@@ -137,6 +165,9 @@ pub struct BenchArgs {
     /// Simulated seconds per sweep point in the numpy comparison.
     #[arg(long, default_value_t = 2.0)]
     pub sweep_seconds: f64,
+    /// Records pushed through the MCAP logger for its throughput figure (0 skips it).
+    #[arg(long, default_value_t = 1_000_000)]
+    pub log_records: u64,
     /// Path of the numpy baseline script.
     #[arg(long, default_value = "bench/numpy_sweep.py")]
     pub numpy_script: PathBuf,

@@ -5,7 +5,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use crate::cli::{Cli, Command, PredictArgs, SweepArgs};
+use crate::cli::{CheckConfigArgs, Cli, Command, PredictArgs, RunArgs, SweepArgs};
 
 /// Run the parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
@@ -13,7 +13,36 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Sweep(a) => sweep(&a),
         Command::Predict(a) => predict(&a),
         Command::Bench(a) => crate::bench::run(&a),
+        Command::Run(a) => run_daemon(&a),
+        Command::CheckConfig(a) => check_config(&a),
     }
+}
+
+/// `rig run`: exits with the run's code (docs/deploy.md) once the summary is printed.
+fn run_daemon(a: &RunArgs) -> anyhow::Result<()> {
+    if let Some(d) = a.duration {
+        if !(d.is_finite() && d >= 0.0) {
+            anyhow::bail!("--duration {d}: must be a finite number of seconds >= 0 (0 = until signalled)");
+        }
+    }
+    let opts = crate::rt::daemon::RunOptions {
+        config: a.config.clone(),
+        duration_s: a.duration,
+        summary_json: a.summary_json.clone(),
+    };
+    let outcome = crate::rt::daemon::run(&opts)?;
+    if outcome.exit_code != 0 {
+        std::process::exit(outcome.exit_code);
+    }
+    Ok(())
+}
+
+/// `rig check-config FILE`: parse, validate and build everything a run would, touching no hardware.
+fn check_config(a: &CheckConfigArgs) -> anyhow::Result<()> {
+    let cfg = crate::config::DaemonConfig::load(&a.file)?;
+    cfg.validate().map_err(|e| anyhow::anyhow!("{}: {e}", a.file.display()))?;
+    println!("ok: {}", cfg.describe());
+    Ok(())
 }
 
 fn sweep(a: &SweepArgs) -> anyhow::Result<()> {

@@ -70,7 +70,9 @@ impl EventKind {
     /// The severity the logger gives it.
     pub fn level(&self) -> Level {
         match self {
-            EventKind::Started { realtime: true } | EventKind::LawChanged(_) | EventKind::Stopping { .. } => Level::Info,
+            EventKind::Started { realtime: true } | EventKind::LawChanged(_) | EventKind::Stopping { .. } => {
+                Level::Info
+            }
             EventKind::Started { realtime: false } => Level::Warning,
             EventKind::Safety(SafetyEvent::Leave) => Level::Info,
             EventKind::Safety(SafetyEvent::Enter(FailCause::EstimatorSettling)) => Level::Info,

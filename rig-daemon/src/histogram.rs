@@ -101,17 +101,29 @@ impl Histogram {
 
     /// Largest value, or 0 when empty.
     pub fn max(&self) -> i64 {
-        if self.total == 0 { 0 } else { self.max }
+        if self.total == 0 {
+            0
+        } else {
+            self.max
+        }
     }
 
     /// Smallest value, or 0 when empty.
     pub fn min(&self) -> i64 {
-        if self.total == 0 { 0 } else { self.min }
+        if self.total == 0 {
+            0
+        } else {
+            self.min
+        }
     }
 
     /// Mean, or 0 when empty.
     pub fn mean(&self) -> f64 {
-        if self.total == 0 { 0.0 } else { self.sum as f64 / self.total as f64 }
+        if self.total == 0 {
+            0.0
+        } else {
+            self.sum as f64 / self.total as f64
+        }
     }
 
     /// The value at quantile `q` in [0, 1] (the lower edge of its bucket, clamped to [min, max]).

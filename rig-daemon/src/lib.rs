@@ -3,9 +3,11 @@
 //! See docs/architecture.md for how the crates fit together.
 
 pub mod analysis;
+pub mod backend;
 pub mod bench;
 pub mod cli;
 pub mod commands;
+pub mod config;
 pub mod cycle;
 pub mod events;
 pub mod histogram;
@@ -15,5 +17,7 @@ pub mod plot;
 pub mod predict;
 pub mod record;
 pub mod report;
+pub mod rt;
 pub mod safety;
+pub mod summary;
 pub mod sweep;

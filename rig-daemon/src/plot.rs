@@ -24,7 +24,7 @@ pub fn plot_sweep(res: &SweepResult, path: &Path) -> anyhow::Result<()> {
     root.fill(&WHITE)?;
     let (top, bottom) = root.split_vertically(400);
     let title = format!(
-        "{} damper, Y = {} mm, f_n = {:.2} Hz, signs from {:?}",
+        "{} damper, Y = {} mm, f_n = {:.2} Hz, signs from {:?}; dashed: averaging, x: not periodic",
         res.damper,
         res.amplitude_m * 1e3,
         res.natural_freq_hz,

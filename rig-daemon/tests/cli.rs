@@ -55,6 +55,24 @@ fn sweep_writes_table_json_and_svg() {
     let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     assert_eq!(v["laws"].as_array().unwrap().len(), 2);
     assert_eq!(v["laws"][0]["points"].as_array().unwrap().len(), 3);
+    // Determinism on the real path: the same command writes the same bytes.
+    let json2 = dir.join("s2.json");
+    let o = rig(&[
+        "sweep",
+        "--laws",
+        "passive,rs",
+        "--hz",
+        "6:8:1",
+        "--settle",
+        "1",
+        "--measure",
+        "1",
+        "--quiet",
+        "--json",
+        json2.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(std::fs::read(&json).unwrap(), std::fs::read(&json2).unwrap(), "same sweep, different JSON bytes");
     let svg_text = std::fs::read_to_string(&svg).unwrap();
     assert!(svg_text.starts_with("<svg") && svg_text.contains("polyline"), "not an SVG plot");
     std::fs::remove_dir_all(&dir).ok();

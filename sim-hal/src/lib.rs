@@ -29,8 +29,13 @@
 //! stage: sine base motion is one table-based sin/cos per period rotated by precomputed phasors
 //! ([`excitation`]), lags use precomputed decay factors, one RK4 sub-step is an affine map, and on a
 //! constant-frequency sine the whole period's sub-steps are applied as one precomputed map ([`plant`]).
+//! The MR and Bouc-Wen models run RK4 stage by stage, which is latency-bound (each stage waits on the
+//! last), so their integrators are reassociated to keep little arithmetic between one stage's force
+//! and the next stage's state; the MR law's tanh is a table-driven polynomial (`fast_tanh`, error
+//! below 6e-14) that stages clear of its saturation skip. `write` keeps the damper force at the new
+//! state, so `read` and [`SimRig::truth`] evaluate no force law; `read` converts each sensor with one
+//! normal draw (sensor and DAQ noise combined) and a few precomputed multiply-adds.
 //! `cargo run -p sim-hal --release --example plant_speed` measures simulated seconds per wall second.
-//! The MR models run the plain stage-by-stage RK4 (`tanh` per stage), two orders of magnitude slower.
 
 #![warn(missing_docs)]
 
@@ -39,6 +44,7 @@ pub mod damper;
 pub mod driver;
 pub mod error;
 pub mod excitation;
+mod fast_tanh;
 mod noise;
 pub mod plant;
 pub mod sensors;
@@ -98,6 +104,8 @@ pub struct SimRig {
     acc: Vec<f64>,
     /// Base motion at the current time.
     base: BaseMotion,
+    /// Damper force at the current state, N (kept by `write`, so `read` and `truth` evaluate no law).
+    force: f64,
     time_ns: u64,
     /// When the current excitation started, ns.
     exc_t0_ns: u64,
@@ -126,6 +134,7 @@ impl SimRig {
             sensors,
             acc: vec![0.0; 2 * n_sub + 1],
             base,
+            force,
             time_ns: 0,
             exc_t0_ns: 0,
             drive_gen: 0,
@@ -135,7 +144,7 @@ impl SimRig {
     /// The exact state at the current time (the time of the last or next sample).
     pub fn truth(&self) -> Truth {
         let (x, v) = (self.plant.x, self.plant.v);
-        let force = self.damper.force_now(x, v);
+        let force = self.force;
         Truth {
             t_s: self.time_ns as f64 * 1e-9,
             y: self.base.y,
@@ -194,9 +203,8 @@ impl Rig for SimRig {
     /// Sample every sensor at the current time.
     #[inline]
     fn read(&mut self) -> Result<Sample, HalError> {
-        let (x, v) = (self.plant.x, self.plant.v);
-        let force = self.damper.force_now(x, v);
-        let phys = Physical { a_base: self.base.a, a_mass: self.plant.a_mass(force), x_rel: x, force };
+        let force = self.force;
+        let phys = Physical { a_base: self.base.a, a_mass: self.plant.a_mass(force), x_rel: self.plant.x, force };
         let [a_base, a_mass, x_rel, force] = self.sensors.read(phys);
         Ok(Sample { t_ns: self.time_ns, a_base, a_mass, x_rel, force })
     }
@@ -221,20 +229,28 @@ impl Rig for SimRig {
                 };
                 if done {
                     self.base = a.end;
+                    self.force = d.force(plant.v);
                     return Ok(());
                 }
             }
         }
         self.base = self.drive.fill(t0, &mut self.acc);
         let acc = &self.acc;
-        match (&mut self.damper, self.sensors.ideal) {
-            (Damper::Ideal(d), true) => plant.advance_linear(d, acc, &mut NoSink),
-            (Damper::Ideal(d), false) => plant.advance_linear(d, acc, &mut self.sensors.poles),
-            (Damper::Mr(d), true) => plant.advance_nonlinear(d, acc, &mut NoSink),
-            (Damper::Mr(d), false) => plant.advance_nonlinear(d, acc, &mut self.sensors.poles),
-            (Damper::BoucWen(d), true) => plant.advance_nonlinear(d, acc, &mut NoSink),
-            (Damper::BoucWen(d), false) => plant.advance_nonlinear(d, acc, &mut self.sensors.poles),
-        }
+        let poles = &mut self.sensors.poles;
+        self.force = match (&mut self.damper, self.sensors.ideal) {
+            (Damper::Ideal(d), true) => {
+                plant.advance_linear(d, acc, &mut NoSink);
+                d.force(plant.v)
+            }
+            (Damper::Ideal(d), false) => {
+                plant.advance_linear(d, acc, poles);
+                d.force(plant.v)
+            }
+            (Damper::Mr(d), true) => plant.advance_mr(d, acc, &mut NoSink),
+            (Damper::Mr(d), false) => plant.advance_mr(d, acc, poles),
+            (Damper::BoucWen(d), true) => plant.advance_bouc_wen(d, acc, &mut NoSink),
+            (Damper::BoucWen(d), false) => plant.advance_bouc_wen(d, acc, poles),
+        };
         Ok(())
     }
 

@@ -13,9 +13,14 @@
 //! 5. volts = e x sensitivity, plus Gaussian noise: the transducer's noise (accelerometers: density x
 //!    sqrt(fs / 2) at the control rate fs) and the DAQ's (in LSB) are independent, so they are drawn as
 //!    one normal with the combined variance, one draw per channel and sample;
-//! 6. the DAQ rounds to `bits` over +/- `range_v` (code 0 .. 2^bits - 1, 0 V = code 2^(bits-1)) and
-//!    clips at its rails; a code at either rail is `OutOfRange`;
+//! 6. the DAQ rounds to the nearest code of `bits` over +/- `range_v` (code 0 .. 2^bits - 1, 0 V = code
+//!    2^(bits-1); a tie, which needs an exact half-LSB input, goes to the even code) and clips at its
+//!    rails; a code at either rail is `OutOfRange`;
 //! 7. SI = (code LSB - range_v) / nominal sensitivity.
+//!
+//! Every factor of that chain (sensitivity over LSB, bow, noise in LSB, the code of 0 V, LSB over
+//! sensitivity) is precomputed per channel, so a conversion is one normal draw and a few
+//! multiply-adds, compares and selects: no division and no libm call.
 //!
 //! Noise draws are made in a fixed order each sample (base, mass, string pot, load cell when enabled)
 //! from one seeded generator (xoshiro256++ through a ziggurat, see `noise`), so a run is
@@ -212,7 +217,7 @@ pub(crate) struct Physical {
 }
 
 /// One transducer and its DAQ input, with every factor precomputed so a conversion is a handful of
-/// multiply-adds and no division: `code = round(x k1 + x^2 k2 + n kn + off)` for the clamped SI value x
+/// multiply-adds and no division: `code = round(x (k1 + x k2) + n kn + off)` for the clamped SI value x
 /// and a standard normal n, then `SI = code q - r0`.
 #[derive(Debug, Clone, Copy)]
 struct Channel {
@@ -343,20 +348,22 @@ impl Sensors {
 
     /// One channel through transducer and DAQ: one normal draw, then a few multiply-adds, compares
     /// and selects (each clamp one `minsd`/`maxsd`), no division, no libm call, no float-to-int cast.
+    /// `BOW`: whether the channel has a non-linearity term (only the string pot does).
     #[inline(always)]
-    fn convert(&mut self, i: usize, phys: f64) -> Signal {
+    fn convert<const BOW: bool>(&mut self, i: usize, phys: f64) -> Signal {
         let c = self.ch[i];
         let noise = self.gauss.next();
         let x = phys + c.bias;
-        let saturated = !(x.abs() < c.range); // NaN included
+        let saturated = x.is_nan() || x.abs() >= c.range;
         let x = if x > -c.range { x } else { -c.range }; // NaN -> -range
         let x = if x < c.range { x } else { c.range };
-        let raw = x * c.k1 + x * x * c.k2 + noise * c.kn + c.off;
+        let lin = if BOW { x * (c.k1 + x * c.k2) } else { x * c.k1 };
+        let raw = lin + noise * c.kn + c.off;
         // Clip to the rails, then round to the nearest code by the 2^52 trick (exact below 2^52).
         let raw = if raw < self.max_code { raw } else { self.max_code };
         let raw = if raw > 0.0 { raw } else { 0.0 };
         let code = (raw + ROUND) - ROUND;
-        let at_rail = !(code > 0.0 && code < self.max_code);
+        let at_rail = code <= 0.0 || code >= self.max_code;
         let value = code * c.q - c.r0;
         let status = if saturated | at_rail { SignalStatus::OutOfRange } else { SignalStatus::Fresh };
         Signal { value, status }
@@ -369,10 +376,10 @@ impl Sensors {
             let f = if self.load_cell { Signal::fresh(truth.force) } else { Signal::missing() };
             return [Signal::fresh(truth.a_base), Signal::fresh(truth.a_mass), Signal::fresh(truth.x_rel), f];
         }
-        let a_base = self.convert(0, self.poles.base);
-        let a_mass = self.convert(1, self.poles.mass);
-        let x_rel = self.convert(2, truth.x_rel);
-        let f = if self.load_cell { self.convert(3, truth.force) } else { Signal::missing() };
+        let a_base = self.convert::<false>(0, self.poles.base);
+        let a_mass = self.convert::<false>(1, self.poles.mass);
+        let x_rel = self.convert::<true>(2, truth.x_rel);
+        let f = if self.load_cell { self.convert::<false>(3, truth.force) } else { Signal::missing() };
         [a_base, a_mass, x_rel, f]
     }
 }

@@ -39,3 +39,35 @@ impl Default for LogConfig {
         }
     }
 }
+
+impl LogConfig {
+    /// Check the settings; the error names the field and says what it must be.
+    pub fn validate(&self) -> Result<(), super::LogError> {
+        let bad = |field: &'static str, value: String, reason: &'static str| {
+            Err(super::LogError::Config { field, value, reason })
+        };
+        if self.dir.as_os_str().is_empty() {
+            return bad("dir", "\"\"".into(), "must name a directory");
+        }
+        if self.prefix.is_empty() || self.prefix.contains(['/', '\\']) {
+            return bad("prefix", format!("{:?}", self.prefix), "must be a non-empty file name part without '/'");
+        }
+        if self.channel_capacity == 0 {
+            return bad("channel_capacity", "0".into(), "must be at least 1 (65536 holds 30 s at 2 kHz)");
+        }
+        if self.flush_interval_ms == 0 {
+            return bad("flush_interval_ms", "0".into(), "must be at least 1 ms (500 is the default)");
+        }
+        if !(0..=22).contains(&self.zstd_level) {
+            return bad(
+                "zstd_level",
+                self.zstd_level.to_string(),
+                "must be in 0..=22 (1 is fastest, 0 zstd's default)",
+            );
+        }
+        if !self.rotate_s.is_finite() || self.rotate_s < 0.0 {
+            return bad("rotate_s", self.rotate_s.to_string(), "must be >= 0 seconds (0 = no time limit)");
+        }
+        Ok(())
+    }
+}

@@ -30,7 +30,11 @@
 //! frozen (the force is then affine in the plant state); after the sub-step they advance over
 //! `internal_steps` linearly-implicit Euler steps along the linearly interpolated stroke: z implicit in
 //! its own decay and in the z feedback through y', y implicit in k0. That update is unconditionally
-//! stable for gamma >= |beta| and keeps |z| within (A / (gamma + beta))^(1/n).
+//! stable for gamma >= |beta| and keeps |z| within (A / (gamma + beta))^(1/n). The divisions by
+//! sub-step constants are reciprocals taken once per sub-step, and the next internal step's x' - y' is
+//! formed as a known part plus a multiple of the new z, so each internal step's critical path is one
+//! multiply-add, the z rate and the implicit division (the same update, reassociated;
+//! `bouc_wen_update_matches_previous` holds it to the original form).
 
 use serde::{Deserialize, Serialize};
 
@@ -175,6 +179,13 @@ impl BoucWenDamper {
         Self { cfg, lag, z: 0.0, yd: 0.0, stage: [[0.0; 3]; 3], h }
     }
 
+    /// The affine force (a, b, c) of F = a + b v + c x at the start, middle and end of the sub-step
+    /// prepared by the last `begin_substep`.
+    #[inline(always)]
+    pub(crate) fn stages(&self) -> [[f64; 3]; 3] {
+        self.stage
+    }
+
     /// Coefficients at an effective current `i`, A.
     #[inline]
     fn coeffs(&self, i: f64) -> Coeffs {
@@ -191,6 +202,30 @@ impl BoucWenDamper {
     fn affine(&self, k: Coeffs) -> [f64; 3] {
         let g = k.c1 / (k.c0 + k.c1);
         [g * (k.alpha * self.z - self.cfg.k0 * self.yd), g * k.c0, g * self.cfg.k0 + self.cfg.k1]
+    }
+
+    /// The internal-state update as it was before the reciprocals and the z-to-w shortcut.
+    #[cfg(test)]
+    pub(crate) fn end_substep_reference(&mut self, x0: f64, v0: f64, x1: f64, v1: f64) {
+        let k = self.coeffs(self.lag.stages()[2]);
+        let (gamma, beta, a_bw, k0) = (self.cfg.gamma, self.cfg.beta, self.cfg.a, self.cfg.k0);
+        let cs = k.c0 + k.c1;
+        let m = self.cfg.internal_steps.max(1);
+        let hi = self.h / m as f64;
+        let feedback = a_bw * k.alpha / cs;
+        for j in 1..=m {
+            let s = j as f64 / m as f64;
+            let x = x0 + s * (x1 - x0);
+            let v = v0 + s * (v1 - v0);
+            let w0 = (k.c1 * v - k0 * (x - self.yd)) / cs;
+            let w = w0 - k.alpha / cs * self.z;
+            let sz = if self.z >= 0.0 { 1.0 } else { -1.0 };
+            let d = self.zpow(self.z) * (gamma * w.abs() + beta * w * sz);
+            let (dp, dn) = (d.max(0.0), d.min(0.0));
+            self.z = (self.z + hi * (a_bw * w0 - dn * self.z)) / (1.0 + hi * (dp + feedback));
+            self.yd = (self.yd + hi * (k.alpha * self.z + k.c0 * v + k0 * x) / cs) / (1.0 + hi * k0 / cs);
+        }
+        self.lag.advance();
     }
 
     /// |z|^(n-1) without `powf` for the usual n = 2.
@@ -211,7 +246,7 @@ impl NonlinearForce for BoucWenDamper {
         self.stage = i.map(|i| self.affine(self.coeffs(i)));
     }
 
-    #[inline]
+    #[cfg(test)]
     fn force<const S: usize>(&self, x: f64, v: f64) -> f64 {
         let [a, b, c] = self.stage[S];
         a + b * v + c * x
@@ -220,23 +255,44 @@ impl NonlinearForce for BoucWenDamper {
     fn end_substep(&mut self, x0: f64, v0: f64, x1: f64, v1: f64) {
         let k = self.coeffs(self.lag.stages()[2]);
         let (gamma, beta, a_bw, k0) = (self.cfg.gamma, self.cfg.beta, self.cfg.a, self.cfg.k0);
-        let cs = k.c0 + k.c1;
+        // Every division but the implicit z update's is by a sub-step constant: take reciprocals.
+        let inv_cs = 1.0 / (k.c0 + k.c1);
+        let (c0_cs, c1_cs, k0_cs, a_cs) = (k.c0 * inv_cs, k.c1 * inv_cs, k0 * inv_cs, k.alpha * inv_cs);
         let m = self.cfg.internal_steps.max(1);
-        let hi = self.h / m as f64;
-        let feedback = a_bw * k.alpha / cs;
+        let ds = 1.0 / m as f64;
+        let hi = self.h * ds;
+        let (hg, hb, hia) = (hi * gamma, hi * beta, hi * a_bw);
+        // 1 + hi A alpha / cs: the z feedback through y'.
+        let den0 = 1.0 + hia * a_cs;
+        let ydi = 1.0 / (1.0 + hi * k0_cs);
+        // y after a step is y_pre + ya z_new, so the next step's w0 = x' - y' (without the z feedback)
+        // and w = w0 - (alpha / cs) z are a known part plus a multiple of the new z: one multiply-add
+        // from z to the next step's w, instead of going through the y update.
+        let ya = ydi * hi * a_cs;
+        let (w0z, wz) = (k0_cs * ya, k0_cs * ya - a_cs);
+        let (dx, dv) = (x1 - x0, v1 - v0);
+        let (mut z, mut yd) = (self.z, self.yd);
+        let (x, v) = (x0 + ds * dx, v0 + ds * dv);
+        let mut w0 = c1_cs * v - k0_cs * (x - yd);
+        let mut w = w0 - a_cs * z;
         for j in 1..=m {
-            let s = j as f64 / m as f64;
-            let x = x0 + s * (x1 - x0);
-            let v = v0 + s * (v1 - v0);
-            // x' - y' = w0 - (alpha / cs) z.
-            let w0 = (k.c1 * v - k0 * (x - self.yd)) / cs;
-            let w = w0 - k.alpha / cs * self.z;
-            let sz = if self.z >= 0.0 { 1.0 } else { -1.0 };
-            let d = self.zpow(self.z) * (gamma * w.abs() + beta * w * sz);
-            let (dp, dn) = (d.max(0.0), d.min(0.0));
-            self.z = (self.z + hi * (a_bw * w0 - dn * self.z)) / (1.0 + hi * (dp + feedback));
-            self.yd = (self.yd + hi * (k.alpha * self.z + k.c0 * v + k0 * x) / cs) / (1.0 + hi * k0 / cs);
+            let s = j as f64 * ds;
+            let (x, v) = (x0 + s * dx, v0 + s * dv);
+            // gamma >= |beta| (validated) makes d >= 0: the update is implicit in d and explicit in
+            // nothing else.
+            let sz = if z >= 0.0 { hb } else { -hb };
+            let hd = self.zpow(z) * (hg * w.abs() + sz * w);
+            let z_new = (z + hia * w0) / (den0 + hd);
+            let y_pre = (yd + hi * (c0_cs * v + k0_cs * x)) * ydi;
+            yd = y_pre + ya * z_new;
+            let s = (j + 1) as f64 * ds;
+            let base = c1_cs * (v0 + s * dv) - k0_cs * ((x0 + s * dx) - y_pre);
+            w0 = base + w0z * z_new;
+            w = base + wz * z_new;
+            z = z_new;
         }
+        self.z = z;
+        self.yd = yd;
         self.lag.advance();
     }
 
@@ -244,5 +300,29 @@ impl NonlinearForce for BoucWenDamper {
     fn force_now(&self, x: f64, v: f64) -> f64 {
         let [a, b, c] = self.affine(self.coeffs(self.lag.f));
         a + b * v + c * x
+    }
+}
+
+/// The model with the internal-state update as it was, for comparison.
+#[cfg(test)]
+#[derive(Debug, Clone)]
+pub(crate) struct RefBoucWen(pub(crate) BoucWenDamper);
+
+#[cfg(test)]
+impl NonlinearForce for RefBoucWen {
+    fn begin_substep(&mut self) {
+        self.0.begin_substep();
+    }
+
+    fn force<const S: usize>(&self, x: f64, v: f64) -> f64 {
+        self.0.force::<S>(x, v)
+    }
+
+    fn end_substep(&mut self, x0: f64, v0: f64, x1: f64, v1: f64) {
+        self.0.end_substep_reference(x0, v0, x1, v1);
+    }
+
+    fn force_now(&self, x: f64, v: f64) -> f64 {
+        self.0.force_now(x, v)
     }
 }

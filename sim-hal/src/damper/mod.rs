@@ -9,7 +9,7 @@
 
 mod bouc_wen;
 mod ideal;
-mod mr;
+pub(crate) mod mr;
 
 use serde::{Deserialize, Serialize};
 
@@ -18,6 +18,8 @@ pub use ideal::IdealDamperConfig;
 pub use mr::MrDamperConfig;
 
 pub(crate) use bouc_wen::BoucWenDamper;
+#[cfg(test)]
+pub(crate) use bouc_wen::RefBoucWen;
 pub(crate) use ideal::IdealDamper;
 pub(crate) use mr::MrDamper;
 
@@ -139,15 +141,17 @@ impl DamperConfig {
     }
 }
 
-/// A damper model the plant integrates through its generic RK4 path.
+/// A damper model with internal state advanced once per plant sub-step.
 ///
 /// Per sub-step: `begin_substep` prepares the coefficients at the three RK4 instants (start, middle,
-/// end: stage `S` = 0, 1, 2) from the lag states, `force::<S>` is evaluated at the stage states, and
+/// end: stage `S` = 0, 1, 2) from the lag states, the force is evaluated at the stage states
+/// (`force::<S>`, used by the plain stage-by-stage RK4 the tests hold the fast integrators to), and
 /// `end_substep` advances internal states given the sub-step's start and end plant states.
 pub(crate) trait NonlinearForce {
     /// Prepare the stage coefficients of the next sub-step.
     fn begin_substep(&mut self);
     /// Damper force at stage `S` for stroke `x` (m) and stroke velocity `v` (m/s), N.
+    #[cfg(test)]
     fn force<const S: usize>(&self, x: f64, v: f64) -> f64;
     /// Advance internal states over the sub-step that took the plant from (x0, v0) to (x1, v1).
     fn end_substep(&mut self, x0: f64, v0: f64, x1: f64, v1: f64);

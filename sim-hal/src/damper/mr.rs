@@ -1,12 +1,16 @@
 //! The default MR damper: a Kwok-style algebraic model of the Lord RD-1097-01 sponge damper,
 //! F = (c0 + c1 I) v + (f0 + f1 I) tanh(v_gain v + x_sign_term sgn(x_r)), with I the effective current
 //! after the current driver and the field lag (reference.md section 6).
+//!
+//! tanh is the table-driven [`crate::fast_tanh`] (absolute error below 6e-14, so the force is the libm
+//! law's within 2e-12 N); the bed integrates this model through its own RK4 (`Plant::advance_mr`),
+//! arranged so only one multiply-add separates a stage's tanh from the next stage's argument.
 
 use serde::{Deserialize, Serialize};
 
-use crate::damper::NonlinearForce;
 use crate::driver::{DriverConfig, Lag2};
 use crate::error::{non_negative, positive, SimError};
+use crate::fast_tanh::{self, TanhTable, SCALE};
 
 /// Parameters of the algebraic MR model (I in A, v in m/s, F in N).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -64,39 +68,15 @@ impl MrDamperConfig {
     }
 }
 
-/// sgn with sgn(0) = 0 (a damper at mid-stroke has no preferred side).
-#[inline]
-fn sgn(x: f64) -> f64 {
-    if x > 0.0 {
-        1.0
-    } else if x < 0.0 {
-        -1.0
+/// sgn with sgn(0) = 0 (a damper at mid-stroke has no preferred side), times `s`: branch-free.
+#[inline(always)]
+pub(crate) fn sgn_times(x: f64, s: f64) -> f64 {
+    let p = if x > 0.0 { s } else { 0.0 };
+    if x < 0.0 {
+        -s
     } else {
-        0.0
+        p
     }
-}
-
-/// tanh through one `exp` (libm's `tanh` costs about two and a half): (1 - t) / (1 + t) with
-/// t = e^(-2|u|), the odd Taylor series below |u| = 1/16 where that difference would cancel (truncated
-/// where the next term is 1e-17 of the value), and +/-1 from |u| = 20 on. Within 1e-15 relative of
-/// libm; four of these per RK4 sub-step are most of the MR model's cost.
-#[inline]
-fn tanh(u: f64) -> f64 {
-    let a = u.abs();
-    let r = if a < 0.0625 {
-        let a2 = a * a;
-        a * (1.0
-            + a2 * (-1.0 / 3.0
-                + a2 * (2.0 / 15.0 + a2 * (-17.0 / 315.0 + a2 * (62.0 / 2835.0 + a2 * (-1382.0 / 155_925.0))))))
-    } else if a < 20.0 {
-        let t = (-2.0 * a).exp();
-        (1.0 - t) / (1.0 + t)
-    } else if a.is_nan() {
-        return u;
-    } else {
-        1.0
-    };
-    r.copysign(u)
 }
 
 /// Runtime state of the MR model.
@@ -104,46 +84,133 @@ fn tanh(u: f64) -> f64 {
 pub(crate) struct MrDamper {
     cfg: MrDamperConfig,
     pub(crate) lag: Lag2,
-    /// Viscous and friction coefficients at the three RK4 instants of the current sub-step.
-    visc: [f64; 3],
-    fric: [f64; 3],
+    /// 16 v_gain and 16 x_sign_term: the force law's tanh argument pre-scaled for
+    /// [`TanhTable::eval16`].
+    pub(crate) g16: f64,
+    pub(crate) s16: f64,
+    pub(crate) table: &'static TanhTable,
+    /// tanh of the force law at the plant state (x, v) the last period ended on: the next period's
+    /// first stage reuses it when the state is still that one.
+    pub(crate) end: (f64, f64, f64),
 }
 
 impl MrDamper {
     /// At sub-step `h`, s.
     pub(crate) fn new(cfg: &MrDamperConfig, h: f64) -> Self {
         let lag = Lag2::new(cfg.driver.tau_s, cfg.field_tau_s, cfg.driver.i_max, h);
-        Self { cfg: cfg.clone(), lag, visc: [cfg.c0; 3], fric: [cfg.f0; 3] }
+        Self {
+            cfg: cfg.clone(),
+            lag,
+            g16: SCALE * cfg.v_gain,
+            s16: SCALE * cfg.x_sign_term,
+            table: fast_tanh::table(),
+            end: (f64::NAN, f64::NAN, f64::NAN),
+        }
     }
 
+    /// Viscous and friction coefficients at effective current `i`.
+    #[inline(always)]
+    pub(crate) fn coeffs(&self, i: f64) -> (f64, f64) {
+        (self.cfg.c0 + self.cfg.c1 * i, self.cfg.f0 + self.cfg.f1 * i)
+    }
+
+    /// The largest friction coefficient the lag can reach (at the driver's i_max), N.
+    #[inline(always)]
+    pub(crate) fn fric_max(&self) -> f64 {
+        self.cfg.f0 + self.cfg.f1 * self.cfg.driver.i_max
+    }
+
+    /// tanh of the force law's argument at stroke `x`, velocity `v`.
+    #[inline(always)]
+    pub(crate) fn tanh_at(&self, x: f64, v: f64) -> f64 {
+        self.table.eval16(self.g16 * v + sgn_times(x, self.s16))
+    }
+
+    /// Damper force with the present effective current, N.
     #[inline]
-    fn law(&self, visc: f64, fric: f64, x: f64, v: f64) -> f64 {
-        visc * v + fric * tanh(self.cfg.v_gain * v + self.cfg.x_sign_term * sgn(x))
+    pub(crate) fn force_now(&self, x: f64, v: f64) -> f64 {
+        let (visc, fric) = self.coeffs(self.lag.f);
+        visc * v + fric * self.tanh_at(x, v)
     }
 }
 
-impl NonlinearForce for MrDamper {
-    #[inline]
-    fn begin_substep(&mut self) {
-        let i = self.lag.stages();
-        self.visc = i.map(|i| self.cfg.c0 + self.cfg.c1 * i);
-        self.fric = i.map(|i| self.cfg.f0 + self.cfg.f1 * i);
+#[cfg(test)]
+pub(crate) mod reference {
+    //! The force model as it was before the fast tanh: libm-grade tanh through one `exp`.
+
+    use crate::damper::NonlinearForce;
+    use crate::driver::Lag2;
+
+    /// sgn with sgn(0) = 0.
+    pub(crate) fn sgn(x: f64) -> f64 {
+        if x > 0.0 {
+            1.0
+        } else if x < 0.0 {
+            -1.0
+        } else {
+            0.0
+        }
     }
 
-    #[inline]
-    fn force<const S: usize>(&self, x: f64, v: f64) -> f64 {
-        self.law(self.visc[S], self.fric[S], x, v)
+    /// tanh through one `exp`, within 1e-15 relative of libm.
+    pub(crate) fn tanh(u: f64) -> f64 {
+        let a = u.abs();
+        let r = if a < 0.0625 {
+            let a2 = a * a;
+            a * (1.0
+                + a2 * (-1.0 / 3.0
+                    + a2 * (2.0 / 15.0 + a2 * (-17.0 / 315.0 + a2 * (62.0 / 2835.0 + a2 * (-1382.0 / 155_925.0))))))
+        } else if a < 20.0 {
+            let t = (-2.0 * a).exp();
+            (1.0 - t) / (1.0 + t)
+        } else if a.is_nan() {
+            return u;
+        } else {
+            1.0
+        };
+        r.copysign(u)
     }
 
-    #[inline]
-    fn end_substep(&mut self, _x0: f64, _v0: f64, _x1: f64, _v1: f64) {
-        self.lag.advance();
+    /// The previous force law.
+    pub(crate) fn force(c: &super::MrDamperConfig, i: f64, x: f64, v: f64) -> f64 {
+        (c.c0 + c.c1 * i) * v + (c.f0 + c.f1 * i) * tanh(c.v_gain * v + c.x_sign_term * sgn(x))
     }
 
-    #[inline]
-    fn force_now(&self, x: f64, v: f64) -> f64 {
-        let i = self.lag.f;
-        self.law(self.cfg.c0 + self.cfg.c1 * i, self.cfg.f0 + self.cfg.f1 * i, x, v)
+    /// The previous model as the plant's generic stage-by-stage RK4 ran it.
+    #[derive(Debug, Clone)]
+    pub(crate) struct RefMr {
+        cfg: super::MrDamperConfig,
+        pub(crate) lag: Lag2,
+        visc: [f64; 3],
+        fric: [f64; 3],
+    }
+
+    impl RefMr {
+        pub(crate) fn new(cfg: &super::MrDamperConfig, h: f64) -> Self {
+            let lag = Lag2::new(cfg.driver.tau_s, cfg.field_tau_s, cfg.driver.i_max, h);
+            Self { cfg: cfg.clone(), lag, visc: [cfg.c0; 3], fric: [cfg.f0; 3] }
+        }
+    }
+
+    impl NonlinearForce for RefMr {
+        fn begin_substep(&mut self) {
+            let i = self.lag.stages();
+            self.visc = i.map(|i| self.cfg.c0 + self.cfg.c1 * i);
+            self.fric = i.map(|i| self.cfg.f0 + self.cfg.f1 * i);
+        }
+
+        fn force<const S: usize>(&self, x: f64, v: f64) -> f64 {
+            let c = &self.cfg;
+            self.visc[S] * v + self.fric[S] * tanh(c.v_gain * v + c.x_sign_term * sgn(x))
+        }
+
+        fn end_substep(&mut self, _x0: f64, _v0: f64, _x1: f64, _v1: f64) {
+            self.lag.advance();
+        }
+
+        fn force_now(&self, x: f64, v: f64) -> f64 {
+            force(&self.cfg, self.lag.f, x, v)
+        }
     }
 }
 
@@ -151,17 +218,22 @@ impl NonlinearForce for MrDamper {
 mod tests {
     use super::*;
 
+    /// The fast force law is the previous one within 2e-12 N (the tanh error times f0 + f1 I) over
+    /// strokes, velocities and currents (dense in v across the tanh transition and out to 0.5 m/s).
     #[test]
-    fn fast_tanh_matches_libm() {
+    fn force_law_matches_previous_model() {
+        let cfg = MrDamperConfig::default();
+        let mut d = MrDamper::new(&cfg, 50e-6);
         let mut worst = 0.0f64;
-        for k in -300_000..=300_000 {
-            let u = k as f64 * 1e-4 + 1e-9;
-            let (got, want) = (tanh(u), u.tanh());
-            worst = worst.max(((got - want) / want).abs());
+        for i in [0.0, 0.05, 0.2, 0.4] {
+            d.lag.f = i;
+            for x in [-0.1, -1e-3, 0.0, 1e-3, 0.1] {
+                for k in -50_000..=50_000 {
+                    let v = k as f64 * 1e-5 + 1.7e-9;
+                    worst = worst.max((d.force_now(x, v) - reference::force(&cfg, i, x, v)).abs());
+                }
+            }
         }
-        assert!(worst < 2e-15, "worst relative error {worst}");
-        assert_eq!(tanh(0.0), 0.0);
-        assert_eq!(tanh(-25.0), -1.0);
-        assert!(tanh(f64::NAN).is_nan());
+        assert!(worst < 2e-12, "worst force difference {worst} N");
     }
 }

@@ -18,14 +18,21 @@
 //! For the ideal damper the ODE is linear and the plant runs it through `plant/linear.rs`: sub-step maps
 //! evaluated from closed-form polynomials, composed into whole-period maps on the excitation's fast
 //! path. Those are RK4 at the physics step to rounding; `fast_paths_equal_stagewise_rk4` in the tests
-//! holds them against a plain stage-by-stage RK4. Nonlinear dampers ([`crate::damper`]) take the plain
-//! stage-by-stage RK4 here.
+//! holds them against a plain stage-by-stage RK4. The MR and Bouc-Wen dampers ([`crate::damper`]) run
+//! RK4 reassociated for latency (`plant/mr.rs`, `plant/bouc_wen.rs`): the same stages, arranged so
+//! little arithmetic lies between one stage's force and the next stage's state. The tests hold them
+//! against the plain stage-by-stage form (`Plant::advance_nonlinear`, test builds only) and the models
+//! as they were.
 
+mod bouc_wen;
 pub(crate) mod linear;
+mod mr;
 
 use serde::{Deserialize, Serialize};
 
-use crate::damper::{IdealDamper, NonlinearForce};
+use crate::damper::IdealDamper;
+#[cfg(test)]
+use crate::damper::NonlinearForce;
 use crate::error::{positive, SimError};
 use crate::excitation::BaseDrive;
 use linear::{Bed, LinearCache};
@@ -209,8 +216,9 @@ impl Plant {
         }
     }
 
-    /// One control period with a nonlinear damper, stage-by-stage RK4.
-    #[inline]
+    /// One control period with a nonlinear damper, plain stage-by-stage RK4: the reference the fast
+    /// integrators are tested against.
+    #[cfg(test)]
     pub(crate) fn advance_nonlinear<D: NonlinearForce, S: SubstepSink>(
         &mut self,
         d: &mut D,

@@ -4,6 +4,7 @@
 mod alloc_count;
 mod config;
 mod dampers;
+mod fast_models;
 mod physics;
 mod sensors;
 

@@ -1,0 +1,222 @@
+//! The configured rig behind [`hal::Rig`]: an enum over the backends (only the simulated bed so far),
+//! the sim-only stall hook of the overrun tests, and [`Backend::skip`] for missed deadlines.
+
+use controllers::estimator::truth_states;
+use controllers::States;
+use hal::{Command, HalError, Rig, Sample};
+use sim_hal::SimRig;
+
+use crate::config::{BackendKind, ConfigError, DaemonConfig, StallConfig};
+use crate::cycle::SignSource;
+
+/// The rig the daemon drives.
+pub enum Backend {
+    /// The simulated test bed.
+    Sim(Box<SimBackend>),
+}
+
+impl std::fmt::Debug for Backend {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.kind())
+    }
+}
+
+impl Backend {
+    /// Build the backend `cfg` describes (no hardware is touched: a real backend opens its devices in
+    /// [`Backend::open`]).
+    pub fn new(cfg: &DaemonConfig) -> Result<Backend, ConfigError> {
+        match cfg.backend.kind {
+            BackendKind::Sim => {
+                let rig = SimRig::new(&cfg.sim).map_err(|e| match e {
+                    sim_hal::SimError::Param { param, value, allowed } => {
+                        ConfigError::Field { field: format!("sim.{param}"), value, allowed }
+                    }
+                })?;
+                Ok(Backend::Sim(Box::new(SimBackend::new(rig, &cfg.test.stalls, cfg.cycle.signs))))
+            }
+        }
+    }
+
+    /// Open devices (nothing for the sim). Called by the runner, never by `check-config`.
+    pub fn open(&mut self) -> Result<(), HalError> {
+        match self {
+            Backend::Sim(_) => Ok(()),
+        }
+    }
+
+    /// The backend's name as in config.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Backend::Sim(_) => "sim",
+        }
+    }
+
+    /// True when the world is simulated (time advances only through `write` and `skip`).
+    pub fn is_simulated(&self) -> bool {
+        matches!(self, Backend::Sim(_))
+    }
+
+    /// The runner skipped `periods` deadlines. A simulated rig advances its plant by as many periods
+    /// holding the last command, so simulated time stays on the deadline grid; a real rig does nothing
+    /// (the world moved on by itself).
+    #[inline]
+    pub fn skip(&mut self, periods: u64) {
+        match self {
+            Backend::Sim(s) => s.skip(periods),
+        }
+    }
+
+    /// The plant's true states at the last sample, for `cycle.signs = "truth"` (sim only; `None` else).
+    #[inline]
+    pub fn truth_states(&self, t_ns: u64) -> Option<States> {
+        match self {
+            Backend::Sim(s) if s.signs == SignSource::Truth => {
+                let t = s.rig.truth();
+                Some(truth_states(t_ns, t.x_rel, t.v_rel, t.v_rel + t.v_base, t.v_base))
+            }
+            Backend::Sim(_) => None,
+        }
+    }
+
+    /// The simulated time, ns (sim only).
+    pub fn sim_time_ns(&self) -> Option<u64> {
+        match self {
+            Backend::Sim(s) => Some(s.rig.time_ns()),
+        }
+    }
+
+    /// The last command written (the fail-safe current before the first write), A.
+    pub fn last_command_a(&self) -> f64 {
+        match self {
+            Backend::Sim(s) => s.last.current,
+        }
+    }
+}
+
+impl Rig for Backend {
+    #[inline]
+    fn read(&mut self) -> Result<Sample, HalError> {
+        match self {
+            Backend::Sim(s) => s.read(),
+        }
+    }
+
+    #[inline]
+    fn write(&mut self, cmd: &Command) -> Result<(), HalError> {
+        match self {
+            Backend::Sim(s) => s.write(cmd),
+        }
+    }
+
+    fn period_ns(&self) -> u64 {
+        match self {
+            Backend::Sim(s) => s.rig.period_ns(),
+        }
+    }
+}
+
+/// The simulated rig with the `[test] stalls` hook and the last command held for [`Backend::skip`].
+pub struct SimBackend {
+    rig: SimRig,
+    last: Command,
+    /// Periods the plant has advanced: equal to the deadline index k of the next read.
+    periods: u64,
+    stalls: Vec<StallConfig>,
+    next_stall: usize,
+    signs: SignSource,
+    stalls_fired: u64,
+}
+
+impl SimBackend {
+    fn new(rig: SimRig, stalls: &[StallConfig], signs: SignSource) -> SimBackend {
+        let mut stalls = stalls.to_vec();
+        stalls.sort_by_key(|s| s.at_cycle);
+        SimBackend { rig, last: Command::default(), periods: 0, stalls, next_stall: 0, signs, stalls_fired: 0 }
+    }
+
+    /// The simulated rig.
+    pub fn rig(&self) -> &SimRig {
+        &self.rig
+    }
+
+    /// Stalls that have fired so far.
+    pub fn stalls_fired(&self) -> u64 {
+        self.stalls_fired
+    }
+
+    #[inline]
+    fn read(&mut self) -> Result<Sample, HalError> {
+        // Stalls whose cycle was skipped by an earlier overrun never fire.
+        while self.next_stall < self.stalls.len() && self.stalls[self.next_stall].at_cycle < self.periods {
+            self.next_stall += 1;
+        }
+        if let Some(s) = self.stalls.get(self.next_stall) {
+            if s.at_cycle == self.periods {
+                self.next_stall += 1;
+                self.stalls_fired += 1;
+                crate::rt::clock::sleep_ns(s.periods.saturating_mul(self.rig.period_ns()));
+            }
+        }
+        self.rig.read()
+    }
+
+    #[inline]
+    fn write(&mut self, cmd: &Command) -> Result<(), HalError> {
+        self.last = *cmd;
+        self.periods += 1;
+        self.rig.write(cmd)
+    }
+
+    #[inline]
+    fn skip(&mut self, periods: u64) {
+        let hold = self.last;
+        for _ in 0..periods {
+            // The sim cannot fail a write.
+            let _ = self.rig.write(&hold);
+        }
+        self.periods += periods;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn skip_keeps_sim_time_on_the_grid() {
+        let cfg = DaemonConfig::default();
+        let mut b = Backend::new(&cfg).unwrap();
+        let t = b.period_ns();
+        b.read().unwrap();
+        b.write(&Command { current: 0.2, shaker: None }).unwrap();
+        b.skip(3);
+        assert_eq!(b.sim_time_ns(), Some(4 * t));
+        assert_eq!(b.read().unwrap().t_ns, 4 * t);
+        assert_eq!(b.last_command_a(), 0.2);
+        let Backend::Sim(s) = &b;
+        assert!((s.rig().truth().current - 0.2).abs() < 0.2, "the held command drives the damper");
+    }
+
+    #[test]
+    fn stalls_fire_at_their_cycle_only() {
+        let mut cfg = DaemonConfig::default();
+        cfg.sim.period_ns = 1_000_000;
+        cfg.sim.physics_step_ns = 100_000;
+        cfg.test.stalls = vec![StallConfig { at_cycle: 2, periods: 1 }, StallConfig { at_cycle: 4, periods: 1 }];
+        let mut b = Backend::new(&cfg).unwrap();
+        let cmd = Command::default();
+        let mut took = Vec::new();
+        for k in 0..6 {
+            let t = crate::rt::clock::now_ns();
+            b.read().unwrap();
+            took.push((k, crate::rt::clock::now_ns() - t));
+            b.write(&cmd).unwrap();
+            if k == 2 {
+                b.skip(2); // skips cycles 3 and 4: the stall at 4 never fires
+            }
+        }
+        let Backend::Sim(s) = &b;
+        assert_eq!(s.stalls_fired(), 1);
+        assert!(took[2].1 >= 1_000_000, "{took:?}");
+    }
+}

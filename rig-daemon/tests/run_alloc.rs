@@ -1,0 +1,110 @@
+//! The RT loop allocates nothing once running: a counting global allocator (per thread) and the
+//! loop's cycle hook check it on the RT thread after a warm-up, through every path a run takes here:
+//! sleeping on deadlines, the sim read/write, the cycle, the estimator settling (a safety event),
+//! injected stalls (overruns, the skip, the overrun fail-safe), log pushes into the real logger's
+//! channel, and the final fail-safe write. The thread is set up as the daemon's RT thread is.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+
+use rig_daemon::config::{DaemonConfig, OnRefused, StallConfig};
+use rig_daemon::log::{Logger, RunInfo};
+use rig_daemon::rt::{os, run_loop, LoopConfig, Shared, StopReason};
+use rig_daemon::safety::FailCause;
+
+struct Counting;
+
+thread_local! {
+    static ALLOCS: Cell<u64> = const { Cell::new(0) };
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCS.with(|a| a.set(a.get() + 1));
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+const WARM_UP: u64 = 50;
+static BASELINE: AtomicU64 = AtomicU64::new(0);
+static WORST: AtomicU64 = AtomicU64::new(0);
+static CHECKED: AtomicU64 = AtomicU64::new(0);
+
+/// Runs on the RT thread after every cycle: a plain function, a thread-local read, atomics.
+fn hook(executed: u64) {
+    let n = ALLOCS.with(|a| a.get());
+    if executed == WARM_UP {
+        BASELINE.store(n, Ordering::Relaxed);
+    } else if executed > WARM_UP {
+        WORST.fetch_max(n - BASELINE.load(Ordering::Relaxed), Ordering::Relaxed);
+        CHECKED.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
+#[test]
+fn the_rt_loop_does_not_allocate_after_warm_up() {
+    let dir = std::env::temp_dir().join(format!("rig-alloc-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut cfg = DaemonConfig::default();
+    cfg.sim.period_ns = 1_000_000;
+    cfg.sim.physics_step_ns = 50_000;
+    cfg.log.dir = dir.join("logs");
+    cfg.overrun.startup_window_s = 0.0;
+    cfg.overrun.failsafe_after_consecutive = 1;
+    cfg.overrun.recover_after_s = 0.0;
+    // After the estimator settles (0.75 s): an overrun, the overrun fail-safe, its recovery.
+    cfg.test.stalls = vec![StallConfig { at_cycle: 900, periods: 2 }];
+    let (mut backend, mut cycle) = cfg.build().unwrap();
+    let info = RunInfo {
+        config_toml: toml::to_string(&cfg).unwrap(),
+        period_ns: cfg.sim.period_ns,
+        backend: "sim".into(),
+        started_unix_ns: 0,
+    };
+    let (logger, sink) = Logger::start(&cfg.log, info).unwrap();
+    let shared = Arc::new(Shared::default());
+    let loop_cfg = LoopConfig {
+        max_deadlines: Some(1200),
+        overrun: cfg.overrun.clone(),
+        fail_safe_a: cfg.cycle.limits.fail_safe_a,
+        realtime: false,
+    };
+    let thread_shared = Arc::clone(&shared);
+    let report = std::thread::spawn(move || {
+        // As the daemon's RT thread: SCHED_FIFO and locked memory where allowed (best-effort otherwise).
+        let request = os::Request {
+            priority: 80,
+            cpu: None,
+            lock_memory: true,
+            stack_prefault_bytes: 256 << 10,
+            cpu_dma_latency: false,
+        };
+        let (setup, _guard) = os::setup(&request);
+        println!("RT setup: {}", setup.line(OnRefused::BestEffort).unwrap_or_else(|| "granted".into()));
+        run_loop(&mut backend, &mut cycle, &loop_cfg, &sink, &thread_shared, Some(hook))
+    })
+    .join()
+    .unwrap();
+    let stats = logger.finish();
+    assert_eq!(report.stopped_by, StopReason::Duration);
+    // The paths below ran after the warm-up (the machine may add overruns of its own; more is fine).
+    assert!(report.overruns >= 1, "the stall made an overrun");
+    assert!(report.overrun_fail_safe_entries >= 1, "the overrun entered the overrun fail-safe");
+    assert!(report.fail_safe_entries[FailCause::Overrun as usize] >= 1);
+    assert!(report.events.safety >= 2, "safety transitions were pushed");
+    let checked = CHECKED.load(Ordering::Relaxed);
+    assert!(checked + WARM_UP + 10 >= report.cycles, "the hook saw the cycles: {checked} of {}", report.cycles);
+    assert_eq!(WORST.load(Ordering::Relaxed), 0, "the RT loop allocated after warm-up");
+    assert!(stats.messages_written > 1000, "the real logger took the pushes: {stats:?}");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -1,0 +1,158 @@
+//! `rig check-config`: one test per class of config error, pinning that the message names the field's
+//! path and what is allowed; the shipped configs pass; `rig run` refuses the same configs (exit 2)
+//! before touching anything.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn write(name: &str, text: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("rig-config-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join(format!("{name}.toml"));
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn rig(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_rig")).args(args).output().expect("run rig")
+}
+
+/// check-config on `text`: must fail with exit 2 and a message containing every one of `wants`.
+fn rejects(name: &str, text: &str, wants: &[&str]) -> String {
+    let path = write(name, text);
+    let o = rig(&["check-config", path.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr).trim().to_string();
+    assert_eq!(o.status.code(), Some(2), "{name}: {err}");
+    assert!(o.stdout.is_empty(), "{name}: nothing on stdout");
+    assert!(err.starts_with(&format!("rig: {}", path.display())), "{name}: the file is named: {err}");
+    for w in wants {
+        assert!(err.contains(w), "{name}: {err:?} does not contain {w:?}");
+    }
+    println!("{err}");
+    err
+}
+
+#[test]
+fn unknown_field() {
+    rejects(
+        "unknown-field",
+        "[rt]\npriority = 80\nprioity = 90\n",
+        &[":3:1: rt.prioity: unknown field `prioity`", "expected one of `priority`, `cpu`"],
+    );
+    rejects("unknown-table", "[rtt]\n", &["rtt: unknown field `rtt`", "`backend`, `sim`, `cycle`, `rt`"]);
+}
+
+#[test]
+fn bad_type() {
+    rejects(
+        "bad-type",
+        "[rt]\npriority = \"high\"\n",
+        &[":2:12: rt.priority: invalid type: string \"high\"", "expected i64"],
+    );
+    rejects(
+        "bad-type-tagged",
+        "[sim.damper]\nmodel = \"mr\"\nc1 = \"fifty\"\n",
+        &[":3:1: sim.damper.c1: invalid type: string \"fifty\", expected f64"],
+    );
+}
+
+#[test]
+fn out_of_range_priority() {
+    rejects("priority", "[rt]\npriority = 120\n", &["rt.priority = 120: must be in 1..=99"]);
+    rejects("priority-zero", "[rt]\npriority = 0\n", &["rt.priority = 0: must be in 1..=99"]);
+}
+
+#[test]
+fn fail_safe_above_i_max() {
+    rejects(
+        "fail-safe",
+        "[cycle.limits]\ni_max_a = 0.4\nfail_safe_a = 0.5\n",
+        &["cycle.limits.fail_safe_a = 0.5: must be a finite number in [0, 0.4]"],
+    );
+}
+
+#[test]
+fn unknown_backend_kind() {
+    rejects(
+        "backend",
+        "[backend]\nkind = \"socketcan\"\n",
+        &[":2:8: backend.kind: unknown backend \"socketcan\": must be one of \"sim\""],
+    );
+}
+
+#[test]
+fn bad_law_parameter() {
+    rejects(
+        "law-beta",
+        "[cycle.law]\nlaw = \"nrs\"\nbeta = 0.9\ngamma = 0.7\n",
+        &["cycle.law.beta = 0.9: must not exceed law.gamma = 0.7", "0 <= beta <= Gamma <= 1"],
+    );
+    rejects(
+        "law-name",
+        "[cycle.law]\nlaw = \"rs\"\n",
+        &[":2:7: cycle.law.law: unknown variant `rs`", "`passive`, `rakheja-sankar`, `nrs`"],
+    );
+    rejects("law-missing", "[cycle.law]\nlaw = \"lrd\"\n", &["cycle.law.delta_m: missing field `delta_m`"]);
+}
+
+#[test]
+fn physics_step_not_dividing_the_period() {
+    rejects(
+        "physics-step",
+        "[sim]\nperiod_ns = 500000\nphysics_step_ns = 70000\n",
+        &["sim.physics_step_ns = 70000: must divide period_ns = 500000 into 10 to 100000 sub-steps", "e.g. 50000"],
+    );
+}
+
+#[test]
+fn toml_syntax_error_shows_file_and_line() {
+    rejects("syntax", "[rt]\npriority = 80\n[overrun\n", &[":3:9: TOML syntax error"]);
+}
+
+#[test]
+fn overrun_and_stall_fields() {
+    rejects(
+        "recover",
+        "[overrun]\nrecover_after_s = -1\n",
+        &["overrun.recover_after_s = -1: must be a finite number of seconds in [0, 1e6]"],
+    );
+    rejects(
+        "on-refused",
+        "[rt]\non_refused = \"ignore\"\n",
+        &["rt.on_refused: unknown variant `ignore`, expected `best-effort` or `fail`"],
+    );
+    rejects(
+        "stalls",
+        "[test]\nstalls = [{ at_cycle = 100, periods = 3 }, { at_cycle = 103, periods = 1 }]\n",
+        &["test.stalls[1].at_cycle = 103: must be at least 104"],
+    );
+}
+
+#[test]
+fn shipped_configs_pass_and_nothing_is_written() {
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/");
+    let o = rig(&["check-config", &format!("{root}default.toml")]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.starts_with("ok: sim backend") && out.contains("law nrs (beta 0, gamma 0.7)"), "{out}");
+    assert!(out.contains("5 to 15 Hz log sweep over 30 s") && out.contains("for 30 s"), "{out}");
+    // check-config builds everything but starts nothing: no log directory appears.
+    let logs = std::env::temp_dir().join(format!("rig-config-logs-{}", std::process::id()));
+    let path = write("with-logs", &format!("[log]\ndir = \"{}\"\n", logs.display()));
+    let o = rig(&["check-config", path.to_str().unwrap()]);
+    assert!(o.status.success());
+    assert!(!logs.exists(), "check-config must not create the log directory");
+}
+
+#[test]
+fn run_refuses_a_bad_config_before_starting() {
+    let path = write("run-bad", "[rt]\npriority = 120\n");
+    let o = rig(&["run", "--config", path.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("rt.priority = 120: must be in 1..=99"), "{err}");
+    assert!(o.stdout.is_empty());
+    let o = rig(&["run", "--config", "/nonexistent/rig.toml"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("/nonexistent/rig.toml: cannot read"));
+}
