@@ -163,7 +163,7 @@ pub struct BenchArgs {
     #[arg(long, default_value_t = 200)]
     pub sweep_points: usize,
     /// Simulated seconds per sweep point in the numpy comparison.
-    #[arg(long, default_value_t = 2.0)]
+    #[arg(long, default_value_t = 4.0)]
     pub sweep_seconds: f64,
     /// Records pushed through the MCAP logger for its throughput figure (0 skips it).
     #[arg(long, default_value_t = 1_000_000)]

@@ -14,10 +14,12 @@
 use super::{Plant, SubstepSink};
 use crate::damper::{BoucWenDamper, NonlinearForce};
 
+const THIRD: f64 = 1.0 / 3.0;
+
 impl Plant {
     /// One control period with the Bouc-Wen damper; returns the damper force at the end, N. `acc`
-    /// holds y'' at the 2N+1 evaluation points.
-    #[inline]
+    /// holds y'' at the 2N+1 evaluation points. Not inlined, like `advance_mr`.
+    #[inline(never)]
     pub(crate) fn advance_bouc_wen<S: SubstepSink>(&mut self, d: &mut BoucWenDamper, acc: &[f64], sink: &mut S) -> f64 {
         let n = self.n_sub;
         let (mut x, mut v) = (self.x, self.v);
@@ -38,11 +40,9 @@ impl Plant {
             let v3 = (v - hh * (km * x2 + om)) - hh * bm * v2;
             let x4 = x + h * v3;
             let v4 = (v - h * (km * x3 + om)) - h * bm * v3;
-            let d1 = -(k0 * x + b0 * v + o0);
-            let d2 = -(km * x2 + bm * v2 + om);
-            let d3 = -(km * x3 + bm * v3 + om);
+            // h/6 (k1 + 2 k2 + 2 k3) = (v2 + 2 v3 + v4 - 4 v) / 3 from the stage velocities.
             let xn = (x + h6 * (v + 2.0 * v2 + 2.0 * v3)) + h6 * v4;
-            let vn = (v + h6 * (d1 + 2.0 * d2 + 2.0 * d3 - (k1 * x4 + o1))) - h6 * b1 * v4;
+            let vn = (v + THIRD * ((v2 + 2.0 * v3 + v4) - 4.0 * v) - h6 * (k1 * x4 + o1)) - h6 * b1 * v4;
             d.end_substep(x, v, xn, vn);
             (x, v) = (xn, vn);
             if S::ACTIVE {

@@ -19,13 +19,16 @@
 //! row is fetched from W, ahead of T_i. The sub-step's end is handled the same way with the next
 //! sub-step's first stage, whose tanh is that of the end state: one tanh per stage, 4 per sub-step,
 //! and the force at every sub-step end (the accelerometer pole input and the period's final force)
-//! comes for free. This is the stage-by-stage RK4 reassociated: `mr_fast_rk4_matches_stagewise` in the
+//! comes for free. The end velocity's h/6 (k1 + 2 k2 + 2 k3) is formed from the stage velocities,
+//! (v2 + 2 v3 + v4 - 4 v) / 3, so k1..k3 are never formed. This is the stage-by-stage RK4 reassociated: `mr_fast_rk4_matches_stagewise` in the
 //! tests holds it to the plain form with the libm-grade tanh (force within 1e-10 N).
 
 use super::{Plant, SubstepSink};
 use crate::damper::mr::sgn_times;
 use crate::damper::MrDamper;
 use crate::fast_tanh::{TanhTable, W_SAT};
+
+const THIRD: f64 = 1.0 / 3.0;
 
 /// A stage's tanh(w / 16) with w = big_w - gamma t_prev, t_prev in [-1, 1] the previous stage's tanh
 /// and 0 <= gamma (<= 1/2 when `AHEAD`). big_w and gamma are known early, t_prev late.
@@ -50,8 +53,9 @@ fn stage_tanh<const AHEAD: bool>(tab: &TanhTable, big_w: f64, gamma: f64, t_prev
 
 impl Plant {
     /// One control period with the MR damper; returns the damper force at the end, N. `acc` holds y''
-    /// at the 2N+1 evaluation points.
-    #[inline]
+    /// at the 2N+1 evaluation points. Not inlined: a call is nothing next to the period's cost, and
+    /// it keeps `SimRig::write` small enough to inline on the ideal damper's fast path.
+    #[inline(never)]
     pub(crate) fn advance_mr<S: SubstepSink>(&mut self, d: &mut MrDamper, acc: &[f64], sink: &mut S) -> f64 {
         // The largest gamma of any stage: 16 g h f_max / m.
         if d.g16 * self.h * d.fric_max() * self.inv_m <= 0.5 {
@@ -107,12 +111,10 @@ impl Plant {
             let big_v = (v - h * (kk * x3 + am)) - h * dm * v3;
             let t4 = stage_tanh::<AHEAD>(tab, g16 * big_v + sgn_times(x4, s16), g16 * p4, t3);
             let v4 = big_v - p4 * t3;
-            // The end, and tanh there (the next sub-step's stage 1).
-            let k1 = -((kk * x + a0) + d0 * v) - m0 * t1;
-            let k2 = -((kk * x2 + am) + dm * v2) - mm * t2;
-            let k3 = -((kk * x3 + am) + dm * v3) - mm * t3;
+            // The end, and tanh there (the next sub-step's stage 1). v2 = v + h/2 k1, v3 = v + h/2 k2 and
+            // v4 = v + h k3 give h/6 (k1 + 2 k2 + 2 k3) = (v2 + 2 v3 + v4 - 4 v) / 3 without the k's.
             let xn = (x + h6 * (v + 2.0 * v2 + 2.0 * v3)) + h6 * v4;
-            let big_v = (v + h6 * (k1 + 2.0 * k2 + 2.0 * k3 - (kk * x4 + a1))) - h6 * d1 * v4;
+            let big_v = (v + THIRD * ((v2 + 2.0 * v3 + v4) - 4.0 * v) - h6 * (kk * x4 + a1)) - h6 * d1 * v4;
             t1 = stage_tanh::<AHEAD>(tab, g16 * big_v + sgn_times(xn, s16), g16 * pn, t4);
             let vn = big_v - pn * t4;
             d.lag.advance();

@@ -112,7 +112,7 @@ fn mr_fast_rk4_matches_stagewise() {
                 },
             );
             let label = format!("f1 {} {exc:?}", m.f1);
-            // Seen: force 2e-12 N (1e-11 N at f1 = 400), x 3e-17 m, v 2e-15 m/s.
+            // Seen: force 3e-12 N (1e-11 N at f1 = 400), x 5e-17 m, v 3e-15 m/s.
             assert!(w.force < 1e-10, "{label}: {w:?}");
             assert!(w.x < 1e-15 && w.v < 1e-13 && w.a_mass < 1e-10, "{label}: {w:?}");
         }
@@ -142,7 +142,7 @@ fn bouc_wen_update_matches_previous() {
                 },
             );
             let label = format!("scale {scale} {exc:?}");
-            // Seen: force 4e-13 N, x 4e-18 m, v 3e-16 m/s.
+            // Seen: force 1e-12 N, x 6e-17 m, v 2e-15 m/s.
             assert!(w.force < 1e-11, "{label}: {w:?}");
             assert!(w.x < 1e-15 && w.v < 1e-13 && w.a_mass < 1e-11, "{label}: {w:?}");
         }
