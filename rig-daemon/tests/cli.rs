@@ -34,21 +34,8 @@ fn sweep_writes_table_json_and_svg() {
     let dir = std::env::temp_dir().join(format!("rig-cli-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let (json, svg) = (dir.join("s.json"), dir.join("s.svg"));
-    let o = rig(&[
-        "sweep",
-        "--laws",
-        "passive,rs",
-        "--hz",
-        "6:8:1",
-        "--settle",
-        "1",
-        "--measure",
-        "1",
-        "--json",
-        json.to_str().unwrap(),
-        "--plot",
-        svg.to_str().unwrap(),
-    ]);
+    const SWEEP: [&str; 9] = ["sweep", "--laws", "passive,rs", "--hz", "6:8:1", "--settle", "1", "--measure", "1"];
+    let o = rig(&[&SWEEP[..], &["--json", json.to_str().unwrap(), "--plot", svg.to_str().unwrap()]].concat());
     assert!(o.status.success(), "{}", stderr(&o));
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(out.contains("rakheja-sankar") && out.contains("RMS"), "{out}");
@@ -57,20 +44,7 @@ fn sweep_writes_table_json_and_svg() {
     assert_eq!(v["laws"][0]["points"].as_array().unwrap().len(), 3);
     // Determinism on the real path: the same command writes the same bytes.
     let json2 = dir.join("s2.json");
-    let o = rig(&[
-        "sweep",
-        "--laws",
-        "passive,rs",
-        "--hz",
-        "6:8:1",
-        "--settle",
-        "1",
-        "--measure",
-        "1",
-        "--quiet",
-        "--json",
-        json2.to_str().unwrap(),
-    ]);
+    let o = rig(&[&SWEEP[..], &["--quiet", "--json", json2.to_str().unwrap()]].concat());
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(std::fs::read(&json).unwrap(), std::fs::read(&json2).unwrap(), "same sweep, different JSON bytes");
     let svg_text = std::fs::read_to_string(&svg).unwrap();
