@@ -6,7 +6,8 @@
 //! harmonics 1..7 leaves over). Over the sweep: RMS figures (eq. 3-22 / 3-23) and, for the ideal
 //! damper, the method-of-averaging prediction for comparison.
 
-use controllers::averaging::{self, passive_closed_form};
+use controllers::averaging;
+use controllers::current_map::CurrentMap;
 use controllers::{LawKind, ParamError};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -221,20 +222,14 @@ impl SweepConfig {
     }
 
     /// Quadrant damping ratios for the averaging prediction of `law`, when the damper is the ideal one.
+    ///
+    /// A fraction f commands f x (the map's I_max); the ideal damper turns current I into
+    /// zeta_max x min(I / its own i_max, 1), so that ratio, not the safety limit, sets the scale.
     fn quadrant_zetas(&self, law: &LawKind) -> Option<[f64; 4]> {
-        let zmax = match &self.sim.damper {
-            DamperConfig::Ideal(d) => d.zeta_max,
-            _ => return None,
-        };
-        let scale = zmax * self.cycle.current_map_i_max() / self.cycle.limits.i_max_a.max(f64::MIN_POSITIVE);
+        let DamperConfig::Ideal(d) = &self.sim.damper else { return None };
+        let map_i_max = CurrentMap::new(&self.cycle.current_map).ok()?.i_max();
+        let scale = d.zeta_max * (map_i_max / d.i_max).min(1.0);
         law.quadrant_fractions().map(|q| q.map(|f| f * scale))
-    }
-}
-
-impl CycleConfig {
-    /// I_max of the configured current map.
-    pub fn current_map_i_max(&self) -> f64 {
-        controllers::current_map::CurrentMap::new(&self.current_map).map(|m| m.i_max()).unwrap_or(self.limits.i_max_a)
     }
 }
 
@@ -351,9 +346,4 @@ pub fn rms_figures(points: &[PointResult]) -> RmsFigures {
         predicted_eta: has_pred.then(|| rms(&|p| p.predicted_eta.unwrap_or(f64::NAN))),
         predicted_lambda: has_pred.then(|| rms(&|p| p.predicted_lambda.unwrap_or(f64::NAN))),
     }
-}
-
-/// Passive closed-form (eta, lambda) for a sweep point, for checks and plots.
-pub fn closed_form(zeta: f64, r: f64) -> (f64, f64) {
-    passive_closed_form(zeta, r)
 }
