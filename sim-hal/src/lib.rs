@@ -92,6 +92,21 @@ pub struct Truth {
     pub zeta: f64,
 }
 
+/// An excitation made ready by [`SimRig::prepare_excitation`] for an allocation-free switch.
+#[derive(Debug, Clone)]
+pub struct PreparedExcitation {
+    drive: BaseDrive,
+    base: BaseMotion,
+    excitation: Excitation,
+}
+
+impl PreparedExcitation {
+    /// The excitation it holds.
+    pub fn excitation(&self) -> &Excitation {
+        &self.excitation
+    }
+}
+
 /// The simulated rig.
 #[derive(Debug, Clone)]
 pub struct SimRig {
@@ -159,17 +174,51 @@ impl SimRig {
         }
     }
 
-    /// Switch to excitation `e` now, keeping the plant's relative state and the time; the new
-    /// excitation's clock starts at 0 now. If its y or y' at t = 0 differ from the old ones the base
-    /// jumps (x_r and x_r' are what is kept). Allocates: call it between cycles, not inside one.
+    /// Switch to excitation `e` now, keeping the time; the new excitation's clock starts at 0 now. If
+    /// its y or y' at t = 0 differ from the old ones the base jumps: x_r is kept (the spring and the
+    /// displacement sensor see no jump) and so is the mass's absolute velocity x' = x_r' + y' (a mass
+    /// cannot change speed in no time), so a jump in table velocity appears in x_r' as an impact
+    /// would. Allocates: call it between cycles, not inside one (or use [`SimRig::swap_excitation`]).
     pub fn set_excitation(&mut self, e: Excitation) -> Result<(), SimError> {
         e.validate(self.cfg.period_ns)?;
         self.drive = BaseDrive::new(&e, self.cfg.period_ns, self.cfg.physics_step_ns);
-        self.base = e.motion(0.0);
+        let base = e.motion(0.0);
+        self.keep_mass_velocity(base);
         self.exc_t0_ns = self.time_ns;
         self.drive_gen += 1;
         self.cfg.excitation = e;
         Ok(())
+    }
+
+    /// Build everything [`SimRig::swap_excitation`] needs for `e` ahead of time (this allocates; the
+    /// swap does not), so a real-time runner can switch excitations at a cycle boundary.
+    pub fn prepare_excitation(&self, e: Excitation) -> Result<PreparedExcitation, SimError> {
+        e.validate(self.cfg.period_ns)?;
+        Ok(PreparedExcitation {
+            drive: BaseDrive::new(&e, self.cfg.period_ns, self.cfg.physics_step_ns),
+            base: e.motion(0.0),
+            excitation: e,
+        })
+    }
+
+    /// Switch to a prepared excitation now, as [`SimRig::set_excitation`] does, without allocating or
+    /// freeing: `p` receives the excitation that was running (its clock is lost; do not swap it back in
+    /// expecting it to continue).
+    pub fn swap_excitation(&mut self, p: &mut PreparedExcitation) {
+        std::mem::swap(&mut self.drive, &mut p.drive);
+        std::mem::swap(&mut self.cfg.excitation, &mut p.excitation);
+        p.base = self.base;
+        let base = self.drive.excitation().motion(0.0);
+        self.keep_mass_velocity(base);
+        self.exc_t0_ns = self.time_ns;
+        self.drive_gen += 1;
+    }
+
+    /// The base becomes `base` now: keep x_r and the mass's absolute velocity, re-evaluate the force.
+    fn keep_mass_velocity(&mut self, base: BaseMotion) {
+        self.plant.v += self.base.v - base.v;
+        self.base = base;
+        self.force = self.damper.force_now(self.plant.x, self.plant.v);
     }
 
     /// Current time, ns since start.

@@ -397,6 +397,20 @@ impl Excitation {
         }
     }
 
+    /// Start times of a stepped sine's steps, ns on the excitation's clock (the first is 0); empty for
+    /// the other kinds. Step i + 1 starts at the first displacement peak at or after step i's dwell.
+    pub fn step_starts_ns(&self) -> Vec<u64> {
+        let Excitation::SteppedSine { freqs_hz, dwell_s, .. } = self else { return Vec::new() };
+        let dn = dwell_ns(*dwell_s);
+        let (mut start, mut phase) = (0u64, 0.0);
+        let mut out = Vec::with_capacity(freqs_hz.len());
+        for &f in freqs_hz {
+            out.push(start);
+            (start, phase) = next_step(f, start, phase, dn);
+        }
+        out
+    }
+
     /// Length of a finite programme (stepped sine: up to the end of the last dwell; sweeps: the
     /// sweep), s. `None` for endless kinds. After it the excitation holds its last frequency.
     pub fn duration_s(&self) -> Option<f64> {

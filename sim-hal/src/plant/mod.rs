@@ -48,11 +48,17 @@ pub struct PlantConfig {
 }
 
 /// Named plants: (name, mass kg, stiffness N/m, where it comes from).
-pub const PLANT_PRESETS: [(&str, f64, f64, &str); 4] = [
+pub const PLANT_PRESETS: [(&str, f64, f64, &str); 5] = [
     ("test-bed", 6.78, 11_300.0, "thesis 6.1.3 test bed, 6.50 Hz"),
     ("test-bed-effective", 7.21, 11_300.0, "test bed with the effective mass behind the quoted 6.3 Hz"),
     ("table1", 5.7, 18_900.0, "thesis Table 1, w_n = 57.6 rad/s"),
     ("heavy-vehicle", 2000.0, 55_000.0, "thesis Tables 6 and 10, heavy-vehicle 1-DOF"),
+    (
+        "damper-rig",
+        10_000.0,
+        11_300.0,
+        "damper characterisation (thesis 5.2.3): the damper between the table and a 10 t frame that barely moves",
+    ),
 ];
 
 impl Default for PlantConfig {

@@ -7,6 +7,7 @@ mod dampers;
 mod fast_models;
 mod physics;
 mod sensors;
+mod switching;
 
 use hal::{Command, Rig};
 

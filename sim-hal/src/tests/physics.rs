@@ -209,7 +209,8 @@ fn nan_and_negative_currents_are_zero_and_shaker_is_ignored() {
     }
 }
 
-/// Switching excitation keeps x_r, x_r' and the clock; the new excitation starts at its own t = 0.
+/// Switching excitation keeps x_r, the mass's absolute velocity and the clock; the new excitation
+/// starts at its own t = 0.
 #[test]
 fn set_excitation_keeps_state_and_time() {
     let mut rig = SimRig::new(&ideal_bed(0.2, Excitation::Sine { amplitude_m: 2e-3, freq_hz: 8.0 })).unwrap();
@@ -218,7 +219,9 @@ fn set_excitation_keeps_state_and_time() {
     let new = Excitation::Sine { amplitude_m: 1e-3, freq_hz: 12.0 };
     rig.set_excitation(new.clone()).unwrap();
     let after = rig.truth();
-    assert_eq!((after.x_rel, after.v_rel, after.t_s), (before.x_rel, before.v_rel, before.t_s));
+    assert_eq!((after.x_rel, after.t_s), (before.x_rel, before.t_s));
+    assert!((after.v_rel + after.v_base - (before.v_rel + before.v_base)).abs() < 1e-15, "x' kept");
+    assert_ne!(after.v_rel, before.v_rel, "the table's velocity jumped, so x_r' did");
     assert_eq!(rig.excitation_time_s(), 0.0);
     assert_eq!(after.v_base, new.motion(0.0).v);
     assert_eq!(rig.config().excitation, new);
