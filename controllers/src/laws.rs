@@ -154,6 +154,21 @@ impl LawKind {
         Ok(self)
     }
 
+    /// The value of parameter `name` (`fraction`, `beta`, `gamma`, `delta_m`), if the law has it.
+    pub fn param(&self, name: &str) -> Option<f64> {
+        match (*self, name) {
+            (LawKind::Passive { fraction }, "fraction") => Some(fraction),
+            (LawKind::RakhejaSankar { beta }, "beta")
+            | (LawKind::Skyhook { beta }, "beta")
+            | (LawKind::Groundhook { beta }, "beta")
+            | (LawKind::Nrs { beta, .. }, "beta")
+            | (LawKind::Lrd { beta, .. }, "beta") => Some(beta),
+            (LawKind::Nrs { gamma, .. }, "gamma") => Some(gamma),
+            (LawKind::Lrd { delta_m, .. }, "delta_m") => Some(delta_m),
+            _ => None,
+        }
+    }
+
     /// Parameter names this law takes.
     pub fn param_names(&self) -> &'static [&'static str] {
         match self {

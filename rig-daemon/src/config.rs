@@ -283,8 +283,11 @@ impl DaemonConfig {
             }
         };
         let law = &self.cycle.law;
-        let params: Vec<String> =
-            law.param_names().iter().filter_map(|p| law_param(law, p).map(|v| format!("{p} {v}"))).collect();
+        let params: Vec<String> = law
+            .param_names()
+            .iter()
+            .filter_map(|p| controllers::LawKind::param(law, p).map(|v| format!("{p} {v}")))
+            .collect();
         let rt = &self.rt;
         let cpu = rt.cpu.map_or("any CPU".to_string(), |c| format!("CPU {c}"));
         let duration =
@@ -414,21 +417,6 @@ fn excitation_name(e: &sim_hal::Excitation) -> String {
             format!("{f_start_hz} to {f_end_hz} Hz log sweep over {duration_s} s")
         }
         E::Triangle { .. } => "triangle".into(),
-    }
-}
-
-fn law_param(law: &controllers::LawKind, name: &str) -> Option<f64> {
-    use controllers::LawKind as L;
-    match (*law, name) {
-        (L::Passive { fraction }, "fraction") => Some(fraction),
-        (L::RakhejaSankar { beta }, "beta")
-        | (L::Skyhook { beta }, "beta")
-        | (L::Groundhook { beta }, "beta")
-        | (L::Nrs { beta, .. }, "beta")
-        | (L::Lrd { beta, .. }, "beta") => Some(beta),
-        (L::Nrs { gamma, .. }, "gamma") => Some(gamma),
-        (L::Lrd { delta_m, .. }, "delta_m") => Some(delta_m),
-        _ => None,
     }
 }
 
