@@ -13,6 +13,7 @@ const SCHEMAS: &[(&str, &str)] = &[
     ("rig/State.proto", "rig.State"),
     ("rig/Timing.proto", "rig.Timing"),
     ("rig/Params.proto", "rig.Params"),
+    ("rig/Experiment.proto", "rig.ExperimentStep"),
     ("foxglove/Log.proto", "foxglove.Log"),
 ];
 

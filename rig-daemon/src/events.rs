@@ -101,6 +101,26 @@ pub enum LogMsg {
     Cycle(Record, Timing),
     /// An event (-> `/rig/events`).
     Event(Event),
+    /// An experiment step starts at this cycle (-> `/rig/experiment` and a line on `/rig/events`).
+    Step {
+        /// Step index.
+        index: u32,
+        /// Cycle.
+        cycle: u64,
+        /// Sample time, ns.
+        t_ns: u64,
+    },
+    /// The experiment ended (`completed`: ran to its end) or was cut short while step `index` ran.
+    PlanEnd {
+        /// Steps applied (= the plan's length when completed).
+        index: u32,
+        /// Cycle.
+        cycle: u64,
+        /// Sample time, ns.
+        t_ns: u64,
+        /// True if the plan ran to its end.
+        completed: bool,
+    },
     /// The law in force changed (-> `/rig/params`); also sent once at start.
     Params {
         /// Cycle at which it takes effect.

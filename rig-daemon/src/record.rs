@@ -38,12 +38,22 @@ pub struct Record {
     pub current_a: f64,
     /// Fail-safe cause, if in fail-safe.
     pub fail_safe: Option<FailCause>,
+    /// True when the HAL read failed (the cycle ran without a sample).
+    pub read_failed: bool,
+    /// Fail-safe forced by the runner (overrun policy, operator), if any.
+    pub external_fault: Option<FailCause>,
 }
 
 impl Record {
     /// Assemble the record of cycle `k`.
     #[inline]
-    pub fn new(k: u64, sample: Option<&Sample>, law_id: u8, out: &CycleOutput) -> Record {
+    pub fn new(
+        k: u64,
+        sample: Option<&Sample>,
+        law_id: u8,
+        out: &CycleOutput,
+        external_fault: Option<FailCause>,
+    ) -> Record {
         let s = sample.copied().unwrap_or_default();
         Record {
             cycle: k,
@@ -60,6 +70,8 @@ impl Record {
             requested_a: out.requested_a,
             current_a: out.current_a,
             fail_safe: out.fail_safe,
+            read_failed: sample.is_none(),
+            external_fault,
         }
     }
 }

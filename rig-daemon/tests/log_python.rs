@@ -47,6 +47,7 @@ fn info() -> RunInfo {
         period_ns: synthetic::PERIOD_NS,
         backend: "sim".into(),
         started_unix_ns: 0,
+        ..Default::default()
     }
 }
 

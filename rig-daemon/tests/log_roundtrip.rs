@@ -19,6 +19,7 @@ fn info() -> RunInfo {
         period_ns: synthetic::PERIOD_NS,
         backend: "sim".into(),
         started_unix_ns: STARTED,
+        ..Default::default()
     }
 }
 

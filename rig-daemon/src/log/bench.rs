@@ -23,6 +23,7 @@ pub fn bench_throughput(dir: &Path, records: u64) -> f64 {
         period_ns: synthetic::PERIOD_NS,
         backend: "bench".into(),
         started_unix_ns: nanos as u64,
+        ..Default::default()
     };
     let (logger, sink) = match Logger::start(&cfg, info) {
         Ok(l) => l,

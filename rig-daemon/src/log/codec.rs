@@ -39,8 +39,14 @@ pub const PARAMS: Schema = Schema {
     topic: "/rig/params",
     fds: include_bytes!(concat!(env!("OUT_DIR"), "/rig.Params.fds")),
 };
-/// All four, in channel order.
-pub const SCHEMAS: [&Schema; 4] = [&STATE, &TIMING, &EVENTS, &PARAMS];
+/// `/rig/experiment`.
+pub const EXPERIMENT: Schema = Schema {
+    name: "rig.ExperimentStep",
+    topic: "/rig/experiment",
+    fds: include_bytes!(concat!(env!("OUT_DIR"), "/rig.ExperimentStep.fds")),
+};
+/// All five, in channel order.
+pub const SCHEMAS: [&Schema; 5] = [&STATE, &TIMING, &EVENTS, &PARAMS, &EXPERIMENT];
 
 fn status_to(s: SignalStatus) -> i32 {
     (match s {
@@ -140,6 +146,8 @@ pub fn state(r: &Record) -> rig::State {
         requested_a: r.requested_a,
         current_a: r.current_a,
         fail_safe: cause_to(r.fail_safe),
+        read_failed: r.read_failed,
+        external_fault: cause_to(r.external_fault),
     }
 }
 
@@ -177,6 +185,8 @@ pub fn record(m: &rig::State) -> Result<Record, String> {
         requested_a: m.requested_a,
         current_a: m.current_a,
         fail_safe: cause_from(m.fail_safe)?,
+        read_failed: m.read_failed,
+        external_fault: cause_from(m.external_fault)?,
     })
 }
 
@@ -317,6 +327,18 @@ pub fn log(t_ns: u64, level: Level, message: String) -> foxglove::Log {
 /// The foxglove.Log of an RT event.
 pub fn event(e: &Event) -> foxglove::Log {
     log(e.t_ns, e.kind.level(), event_text(&e.kind))
+}
+
+/// `/rig/experiment` message.
+pub fn experiment(
+    cycle: u64,
+    t_ns: u64,
+    index: u32,
+    steps: u32,
+    label: String,
+    phase: rig::experiment_step::Phase,
+) -> rig::ExperimentStep {
+    rig::ExperimentStep { cycle, t_ns, index, steps, label, phase: phase as i32 }
 }
 
 #[cfg(test)]

@@ -16,12 +16,12 @@ pub enum LogError {
         reason: &'static str,
     },
     /// The log directory does not exist and could not be created.
-    #[error("cannot create the log directory {}: {source}; create it, make it writable for the daemon's user, or set [log] dir elsewhere", path.display())]
+    #[error("cannot create the log directory {}: {error}; create it, make it writable for the daemon's user, or set [log] dir elsewhere", path.display())]
     CreateDir {
         /// The directory.
         path: PathBuf,
-        /// The OS error.
-        source: std::io::Error,
+        /// The OS error (in the text, not a `source()`, so `{:#}` does not print it twice).
+        error: std::io::Error,
     },
     /// The first log file could not be created or its header written.
     #[error("cannot start the log file {}: {reason}; check that [log] dir is writable and the disk has space, or set [log] enabled = false", path.display())]
@@ -35,12 +35,12 @@ pub enum LogError {
     #[error("cannot spawn the logger thread: {0}")]
     Spawn(std::io::Error),
     /// A log could not be opened or read.
-    #[error("cannot read the log {}: {source}", path.display())]
+    #[error("cannot read the log {}: {error}", path.display())]
     Read {
         /// The file.
         path: PathBuf,
-        /// The OS error.
-        source: std::io::Error,
+        /// The OS error (in the text, not a `source()`, so `{:#}` does not print it twice).
+        error: std::io::Error,
     },
     /// The file is empty.
     #[error("{} is empty (0 bytes): the daemon stopped before it wrote anything; there is nothing to read", path.display())]

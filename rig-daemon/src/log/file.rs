@@ -22,6 +22,7 @@ pub enum Chan {
     Timing = 1,
     Events = 2,
     Params = 3,
+    Experiment = 4,
 }
 
 /// Shared between the writer stack and the logger: the file's position, a fail latch, and an optional
@@ -114,7 +115,7 @@ pub struct LogFile {
     writer: mcap::Writer<BufWriter<TrackedFile>>,
     handle: File,
     pub latch: Arc<Latch>,
-    channels: [u16; 4],
+    channels: [u16; 5],
     pub opened: Instant,
     /// MCAP messages and RT messages written since the last successful flush.
     pub pending_mcap: u64,
@@ -158,7 +159,7 @@ impl LogFile {
         let mut writer = options(zstd_level, chunk_size)
             .create(BufWriter::with_capacity(64 * 1024, tracked))
             .map_err(|e| mcap_error(&e))?;
-        let mut channels = [0u16; 4];
+        let mut channels = [0u16; 5];
         for (slot, s) in channels.iter_mut().zip(SCHEMAS) {
             let schema = writer.add_schema(s.name, "protobuf", s.fds).map_err(|e| mcap_error(&e))?;
             *slot = writer.add_channel(schema, s.topic, "protobuf", &BTreeMap::new()).map_err(|e| mcap_error(&e))?;
@@ -177,6 +178,15 @@ impl LogFile {
             meta.insert("previous_file".into(), p.file_name().unwrap_or_default().to_string_lossy().into_owned());
         }
         writer.write_metadata(&Metadata { name: "config".into(), metadata: meta }).map_err(|e| mcap_error(&e))?;
+        if !info.experiment_json.is_empty() {
+            let meta = BTreeMap::from([
+                ("plan_json".to_string(), info.experiment_json.clone()),
+                ("plan_toml".to_string(), info.experiment_toml.clone()),
+            ]);
+            writer
+                .write_metadata(&Metadata { name: "experiment".into(), metadata: meta })
+                .map_err(|e| mcap_error(&e))?;
+        }
         writer.flush().map_err(|e| mcap_error(&e))?;
         let good_pos = latch.pos();
         Ok(LogFile {

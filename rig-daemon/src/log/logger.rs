@@ -16,10 +16,10 @@ use prost::Message;
 use super::codec;
 use super::file::{Chan, Header, LogFile};
 use super::naming::file_path;
+use super::proto::rig::experiment_step::Phase;
 use super::{LogConfig, LogError, LogSink};
 use crate::events::{Level, LogMsg};
 use crate::histogram::Histogram;
-use crate::record::Timing;
 
 /// What a log records about the run, in every file's "config" metadata record.
 #[derive(Debug, Clone, PartialEq, Eq, Default)]
@@ -32,6 +32,10 @@ pub struct RunInfo {
     pub backend: String,
     /// Wall-clock time of the start, ns since the Unix epoch (names the files).
     pub started_unix_ns: u64,
+    /// The expanded experiment plan as JSON (`experiment::PlanSpec`), empty when none runs.
+    pub experiment_json: String,
+    /// The plan file as written, empty when none runs.
+    pub experiment_toml: String,
 }
 
 /// What the logger has done so far.
@@ -127,7 +131,7 @@ impl Logger {
         fault: Option<Arc<AtomicBool>>,
     ) -> Result<(Logger, LogSink), LogError> {
         cfg.validate()?;
-        std::fs::create_dir_all(&cfg.dir).map_err(|source| LogError::CreateDir { path: cfg.dir.clone(), source })?;
+        std::fs::create_dir_all(&cfg.dir).map_err(|error| LogError::CreateDir { path: cfg.dir.clone(), error })?;
         let shared = Arc::new(Shared::default());
         let (tx, rx) = crossbeam_channel::bounded(cfg.channel_capacity);
         let mut worker = Worker::new(cfg.clone(), info, rx, shared.clone(), fault);
@@ -207,6 +211,8 @@ struct Worker {
     latency: Histogram,
     exec: Histogram,
     buf: Vec<u8>,
+    /// Labels of the experiment's steps (empty without one).
+    step_labels: Vec<String>,
 }
 
 impl Worker {
@@ -224,7 +230,14 @@ impl Worker {
             0 => 1 << 20,
             b => (b / 2).clamp(4096, 1 << 20),
         };
+        let step_labels = match info.experiment_json.is_empty() {
+            true => Vec::new(),
+            false => serde_json::from_str::<crate::experiment::PlanSpec>(&info.experiment_json)
+                .map(|p| p.steps.into_iter().map(|s| s.label).collect())
+                .unwrap_or_default(),
+        };
         Worker {
+            step_labels,
             zstd_level: cfg.zstd_level as u32,
             chunk_size,
             cfg,
@@ -288,7 +301,7 @@ impl Worker {
             let cycle = match &msg {
                 LogMsg::Cycle(r, _) => r.cycle,
                 LogMsg::Event(e) => e.cycle,
-                LogMsg::Params { cycle, .. } => *cycle,
+                LogMsg::Params { cycle, .. } | LogMsg::Step { cycle, .. } | LogMsg::PlanEnd { cycle, .. } => *cycle,
             };
             f.first_pending.get_or_insert(cycle);
         }
@@ -296,7 +309,8 @@ impl Worker {
             LogMsg::Cycle(r, t) => {
                 self.last_cycle = r.cycle;
                 self.last_t_ns = r.t_ns;
-                let timed = t != Timing::default();
+                // Lockstep runs log zero timing (only the cycle index is set).
+                let timed = t.deadline_ns != 0 || t.woke_ns != 0;
                 if timed {
                     self.latency.record(t.latency_ns());
                     self.exec.record(t.exec_ns() as i64);
@@ -306,8 +320,11 @@ impl Worker {
                 }
                 codec::state(&r).encode(&mut self.buf).expect("a Vec grows");
                 self.write(Chan::State, r.cycle, r.t_ns);
-                codec::timing(&t).encode(&mut self.buf).expect("a Vec grows");
-                self.write(Chan::Timing, r.cycle, r.t_ns);
+                // Untimed cycles (lockstep, replay) have nothing to say on /rig/timing.
+                if timed {
+                    codec::timing(&t).encode(&mut self.buf).expect("a Vec grows");
+                    self.write(Chan::Timing, r.cycle, r.t_ns);
+                }
                 if let Some(f) = self.file.as_mut() {
                     f.pending_msgs += 1;
                     if timed {
@@ -326,6 +343,40 @@ impl Worker {
                 }
                 codec::event(&e).encode(&mut self.buf).expect("a Vec grows");
                 self.write(Chan::Events, e.cycle, e.t_ns);
+                self.count_pending();
+            }
+            LogMsg::Step { index, cycle, t_ns } => {
+                if self.file.is_none() {
+                    return self.lost(cycle);
+                }
+                let label = self.step_labels.get(index as usize).cloned().unwrap_or_default();
+                let steps = self.step_labels.len() as u32;
+                let text = format!("experiment step {}/{steps}: {label}", index + 1);
+                codec::experiment(cycle, t_ns, index, steps, label, Phase::Start)
+                    .encode(&mut self.buf)
+                    .expect("a Vec grows");
+                self.write(Chan::Experiment, cycle, t_ns);
+                codec::log(t_ns, Level::Info, text).encode(&mut self.buf).expect("a Vec grows");
+                self.write(Chan::Events, cycle, t_ns);
+                self.count_pending();
+            }
+            LogMsg::PlanEnd { index, cycle, t_ns, completed } => {
+                if self.file.is_none() {
+                    return self.lost(cycle);
+                }
+                let steps = self.step_labels.len() as u32;
+                let (phase, level, text) = if completed {
+                    (Phase::End, Level::Info, format!("experiment complete: {steps} steps"))
+                } else {
+                    let label = self.step_labels.get(index.saturating_sub(1) as usize).cloned().unwrap_or_default();
+                    (Phase::Aborted, Level::Warning, format!("experiment stopped during step {index}/{steps}: {label}"))
+                };
+                codec::experiment(cycle, t_ns, index, steps, String::new(), phase)
+                    .encode(&mut self.buf)
+                    .expect("a Vec grows");
+                self.write(Chan::Experiment, cycle, t_ns);
+                codec::log(t_ns, level, text).encode(&mut self.buf).expect("a Vec grows");
+                self.write(Chan::Events, cycle, t_ns);
                 self.count_pending();
             }
             LogMsg::Params { cycle, t_ns, law } => {

@@ -23,5 +23,7 @@ pub use codec::{event_text, law_text};
 pub use config::LogConfig;
 pub use error::LogError;
 pub use logger::{LogStats, Logger, RunInfo};
-pub use reader::{read_states, LogItem, LogReader, LoggedEvent, LoggedParams, ReadLog, SummaryStats};
+pub use reader::{
+    read_states, LogItem, LogReader, LoggedEvent, LoggedParams, LoggedStep, ReadLog, StepPhase, SummaryStats,
+};
 pub use sink::LogSink;

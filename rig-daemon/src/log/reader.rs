@@ -15,7 +15,7 @@ use mcap::records::Record as McapRecord;
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use prost::Message;
 
-use super::codec::{self, EVENTS, PARAMS, STATE, TIMING};
+use super::codec::{self, EVENTS, EXPERIMENT, PARAMS, STATE, TIMING};
 use super::proto::{foxglove, rig};
 use super::{LogError, RunInfo};
 use crate::events::Level;
@@ -45,6 +45,34 @@ pub struct LoggedParams {
     pub law: LawKind,
 }
 
+/// What a `/rig/experiment` message marks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StepPhase {
+    /// Step `index` starts at `cycle`.
+    Start,
+    /// The plan ran to its end at `cycle`.
+    End,
+    /// The run stopped during step `index - 1` at `cycle`.
+    Aborted,
+}
+
+/// A `/rig/experiment` message.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoggedStep {
+    /// Cycle.
+    pub cycle: u64,
+    /// Sample time, ns.
+    pub t_ns: u64,
+    /// Step index (for `End` / `Aborted`: steps applied).
+    pub index: usize,
+    /// Steps in the plan.
+    pub steps: usize,
+    /// Label (empty for `End` / `Aborted`).
+    pub label: String,
+    /// What it marks.
+    pub phase: StepPhase,
+}
+
 /// The summary section's statistics, present only in a cleanly closed file.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct SummaryStats {
@@ -67,7 +95,18 @@ pub enum LogItem {
     Event(LoggedEvent),
     /// A `/rig/params` message.
     Params(LoggedParams),
-    /// A metadata record ("config", "timing_histograms").
+    /// A `/rig/experiment` message.
+    Step(LoggedStep),
+    /// A channel record: a topic the file has (rig's own topics and any other program's).
+    Channel {
+        /// Topic.
+        topic: String,
+        /// Schema name (empty without a schema).
+        schema: String,
+        /// Message encoding.
+        encoding: String,
+    },
+    /// A metadata record ("config", "experiment", "timing_histograms").
     Metadata {
         /// Record name.
         name: String,
@@ -86,6 +125,8 @@ pub struct LogReader<R = BufReader<File>> {
     src: R,
     reader: LinearReader,
     topics: HashMap<u16, String>,
+    schemas: HashMap<u16, String>,
+    timing: bool,
     offset: u64,
     records_seen: u64,
     done: bool,
@@ -99,7 +140,7 @@ impl LogReader {
     /// Open `path`. An empty file or one without the MCAP magic is an error naming the path.
     pub fn open(path: impl AsRef<Path>) -> Result<LogReader, LogError> {
         let path = path.as_ref().to_path_buf();
-        let read_err = |source| LogError::Read { path: path.clone(), source };
+        let read_err = |error| LogError::Read { path: path.clone(), error };
         let mut file = File::open(&path).map_err(read_err)?;
         let mut magic = [0u8; 8];
         let n = read_full(&mut file, &mut magic).map_err(read_err)?;
@@ -138,10 +179,18 @@ impl<R: Read> LogReader<R> {
             src,
             reader: LinearReader::new_with_options(options),
             topics: HashMap::new(),
+            schemas: HashMap::new(),
+            timing: true,
             offset: 0,
             records_seen: 0,
             done: false,
         }
+    }
+
+    /// Skip decoding `/rig/timing` messages (analysis does not need them; it halves the decode work).
+    pub fn without_timing(mut self) -> Self {
+        self.timing = false;
+        self
     }
 
     /// The walk ends early. Before the first record, only the end of the file (a log cut inside its
@@ -172,7 +221,12 @@ impl<R: Read> LogReader<R> {
     fn item(&mut self, rec: McapRecord<'_>) -> Result<Option<LogItem>, LogError> {
         Ok(match rec {
             McapRecord::Channel(c) => {
-                self.topics.insert(c.id, c.topic);
+                self.topics.insert(c.id, c.topic.clone());
+                let schema = self.schemas.get(&c.schema_id).cloned().unwrap_or_default();
+                Some(LogItem::Channel { topic: c.topic, schema, encoding: c.message_encoding })
+            }
+            McapRecord::Schema { header, .. } => {
+                self.schemas.insert(header.id, header.name);
                 None
             }
             McapRecord::Message { header, data } => {
@@ -191,6 +245,27 @@ impl<R: Read> LogReader<R> {
                         Some(LogItem::State(
                             codec::record(&m).map_err(|e| self.decode_error(STATE.topic, seq, STATE.name, e))?,
                         ))
+                    }
+                    t if t == TIMING.topic && !self.timing => None,
+                    t if t == EXPERIMENT.topic => {
+                        let m: rig::ExperimentStep = self.decode(&data, t, seq, EXPERIMENT.name)?;
+                        let phase = match rig::experiment_step::Phase::try_from(m.phase) {
+                            Ok(rig::experiment_step::Phase::Start) => StepPhase::Start,
+                            Ok(rig::experiment_step::Phase::End) => StepPhase::End,
+                            Ok(rig::experiment_step::Phase::Aborted) => StepPhase::Aborted,
+                            Err(_) => {
+                                let why = format!("unknown phase {}", m.phase);
+                                return Err(self.decode_error(t, seq, EXPERIMENT.name, why));
+                            }
+                        };
+                        Some(LogItem::Step(LoggedStep {
+                            cycle: m.cycle,
+                            t_ns: m.t_ns,
+                            index: m.index as usize,
+                            steps: m.steps as usize,
+                            label: m.label,
+                            phase,
+                        }))
                     }
                     t if t == TIMING.topic => {
                         let m: rig::Timing = self.decode(&data, t, seq, TIMING.name)?;
@@ -265,7 +340,7 @@ impl<R: Read> Iterator for LogReader<R> {
                             Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
                             Err(source) => {
                                 self.done = true;
-                                return Some(Err(LogError::Read { path: self.path.clone(), source }));
+                                return Some(Err(LogError::Read { path: self.path.clone(), error: source }));
                             }
                         }
                     };
@@ -315,6 +390,8 @@ pub struct ReadLog {
     pub params: Vec<LoggedParams>,
     /// The "config" metadata record of the file.
     pub config: Option<RunInfo>,
+    /// `/rig/experiment` messages (step starts and the plan's end).
+    pub steps: Vec<LoggedStep>,
     /// Every metadata record (name, key-value pairs), "config" and "timing_histograms" included.
     pub metadata: Vec<(String, BTreeMap<String, String>)>,
     /// The summary's statistics; None when the file was not closed cleanly.
@@ -357,11 +434,14 @@ pub fn read_states(path: impl AsRef<Path>) -> Result<ReadLog, LogError> {
                         period_ns: map.get("period_ns").and_then(|v| v.parse().ok()).unwrap_or(0),
                         backend: map.get("backend").cloned().unwrap_or_default(),
                         started_unix_ns: map.get("started_unix_ns").and_then(|v| v.parse().ok()).unwrap_or(0),
+                        ..Default::default()
                     });
                 }
                 log.metadata.push((name, map));
             }
             LogItem::Summary(s) => log.summary = Some(s),
+            LogItem::Step(s) => log.steps.push(s),
+            LogItem::Channel { .. } => {}
             LogItem::Truncated(why) => {
                 log.truncated = true;
                 log.truncation = Some(why);

@@ -53,9 +53,10 @@ impl LogSink {
         self.tx.is_none()
     }
 
-    /// Waits while the channel is full, for the throughput benchmark only. It sleeps rather than blocks
-    /// in the channel, so the logger never has a waiting sender to wake (as with the RT thread).
-    pub(crate) fn push_waiting(&self, mut msg: LogMsg) -> bool {
+    /// Waits while the channel is full: for producers that are not real-time (lockstep runs, replay,
+    /// benchmarks, tests), which must lose nothing. It sleeps rather than blocks in the channel, so the
+    /// logger never has a waiting sender to wake (as with the RT thread). Never call it on the RT thread.
+    pub fn push_waiting(&self, mut msg: LogMsg) -> bool {
         let Some(tx) = &self.tx else { return true };
         loop {
             match tx.try_send(msg) {

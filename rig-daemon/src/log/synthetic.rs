@@ -1,11 +1,15 @@
 //! Deterministic, varied records for the logger's tests and its benchmark: every status, branch,
 //! fail-safe cause and sign shows up, and values change every cycle (so compression is not flattered).
+//! And a stepped-sine test ([`sine_plan`], [`sine_record`]) for the analysis benchmark.
 
 use std::path::PathBuf;
 
-use controllers::{Branch, States};
+use controllers::current_map::CurrentMapConfig;
+use controllers::{Branch, LawKind, States};
 use hal::SignalStatus;
+use sim_hal::Excitation;
 
+use crate::experiment::{PlanSpec, StepAnalysis, StepSpec};
 use crate::record::{Record, Timing};
 use crate::safety::FailCause;
 
@@ -68,6 +72,8 @@ pub fn record(k: u64) -> Record {
         branch: BRANCHES[(k % 5) as usize],
         fraction: (k % 11) as f64 / 10.0,
         requested_a: 0.04 * (k % 13) as f64,
+        read_failed: k % 389 == 5,
+        external_fault: if k % 401 < 3 { Some(FailCause::Overrun) } else { None },
         current_a: 0.4 * ((k % 17) as f64 / 16.0),
         fail_safe,
     }
@@ -96,4 +102,153 @@ pub fn scratch_dir(name: &str) -> PathBuf {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("creating a scratch directory under the temp dir");
     dir
+}
+
+/// Step length of [`sine_plan`], s (as `plans/transmissibility.toml`).
+pub const SINE_STEP_S: f64 = 6.0;
+/// Natural frequency of the bed [`sine_record`] responds like, Hz (the thesis bed: 6.78 kg, 11.3 kN/m).
+pub const SINE_NATURAL_HZ: f64 = 6.5;
+/// Base amplitude of [`sine_plan`], m.
+pub const SINE_AMPLITUDE_M: f64 = 2e-3;
+const SINE_FREQS: usize = 21; // 5 to 15 Hz in 0.5 Hz steps
+const SINE_CURRENTS: [f64; 4] = [0.1, 0.3, 0.35, 0.4];
+const SINE_LAWS: [LawKind; 5] = [
+    LawKind::Passive { fraction: 1.0 },
+    LawKind::RakhejaSankar { beta: 0.0 },
+    LawKind::Nrs { beta: 0.0, gamma: 1.0 },
+    LawKind::Nrs { beta: 0.0, gamma: 0.8 },
+    LawKind::Nrs { beta: 0.0, gamma: 0.6 },
+];
+
+/// A stepped-sine transmissibility test of `cycles` cycles at 2 kHz, shaped like
+/// `plans/transmissibility.toml`: 6 s steps (the last one shorter), 5 to 15 Hz at Y = 2 mm, each
+/// frequency under 20 settings (passive, R-S, N-R-S Gamma 1, 0.8, 0.6 at four maximum currents), half
+/// of each step settling. Past 420 steps (42 min) the pattern repeats in a new block. The plan of the
+/// records [`sine_record`] makes, for analysis benchmarks.
+pub fn sine_plan(cycles: u64) -> PlanSpec {
+    let step_cycles = sine_step_cycles();
+    let n = cycles.div_ceil(step_cycles).max(1);
+    let steps = (0..n)
+        .map(|i| {
+            let i = i as usize;
+            let freq_hz = 5.0 + 0.5 * (i % SINE_FREQS) as f64;
+            let setting = i / SINE_FREQS % 20;
+            let (law, i_max_a) = (SINE_LAWS[setting % 5], SINE_CURRENTS[setting / 5]);
+            let cycles_here = (cycles.max(1) - i as u64 * step_cycles).min(step_cycles);
+            let duration_s = cycles_here as f64 * PERIOD_NS as f64 * 1e-9;
+            let pass = i / (SINE_FREQS * 20);
+            StepSpec {
+                index: i,
+                block: if pass == 0 { "transmissibility".into() } else { format!("transmissibility-{pass}") },
+                label: format!("transmissibility: {} {i_max_a} A, {freq_hz} Hz", crate::log::law_text(&law)),
+                law,
+                current_map: CurrentMapConfig::Linear { i_max_a },
+                excitation: Some(Excitation::Sine { amplitude_m: SINE_AMPLITUDE_M, freq_hz }),
+                start_s: i as f64 * SINE_STEP_S,
+                duration_s,
+                settle_s: duration_s / 2.0,
+                analysis: StepAnalysis::Sine { freq_hz, amplitude_m: SINE_AMPLITUDE_M, spectrum: false },
+            }
+        })
+        .collect();
+    PlanSpec {
+        name: "synthetic-transmissibility".into(),
+        description: "synthetic stepped-sine response for the analysis benchmark".into(),
+        natural_freq_hz: Some(SINE_NATURAL_HZ),
+        steps,
+    }
+}
+
+/// Cycles per step of [`sine_plan`].
+pub fn sine_step_cycles() -> u64 {
+    (SINE_STEP_S * 1e9 / PERIOD_NS as f64).round() as u64
+}
+
+/// A cheap deterministic noise in [-1, 1) (splitmix64 of `k` and a channel number).
+fn noise(k: u64, channel: u64) -> f64 {
+    let mut z = k.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ channel.wrapping_mul(0xD1B5_4A32_D192_ED03);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+}
+
+/// The record of cycle `k` of the test `plan` (from [`sine_plan`]): the steady response of a 1-DOF bed
+/// of natural frequency [`SINE_NATURAL_HZ`] to the step's base sine, with the step's law deciding the
+/// damping from the signs of x_r and x_r' (so its effective damping ratio depends on the law and
+/// current), a small third harmonic when the law switches, sensor noise, and the estimator settling
+/// over the first 0.2 s. Fast (a few sin/cos), stateless, deterministic.
+pub fn sine_record(plan: &PlanSpec, k: u64) -> Record {
+    let step = &plan.steps[((k / sine_step_cycles()) as usize).min(plan.steps.len() - 1)];
+    let (y_amp, freq) = match step.analysis {
+        StepAnalysis::Sine { amplitude_m, freq_hz, .. } => (amplitude_m, freq_hz),
+        _ => (SINE_AMPLITUDE_M, 10.0),
+    };
+    let i_max = step.i_max_a();
+    let (semi_active, gamma) = match step.law {
+        LawKind::Passive { .. } => (false, 1.0),
+        LawKind::Nrs { gamma, .. } => (true, gamma),
+        _ => (true, 1.0),
+    };
+    let zeta_max = 0.8 * i_max / 0.4;
+    // On-off damping acts on about half of each period.
+    let zeta = 0.02 + if semi_active { 0.5 * gamma * zeta_max } else { zeta_max };
+    let (w, wn) = (2.0 * std::f64::consts::PI * freq, 2.0 * std::f64::consts::PI * SINE_NATURAL_HZ);
+    let r = w / wn;
+    // Transmissibility H = (1 + 2i zeta r) / (1 - r^2 + 2i zeta r): x = Y |H| sin(w t + arg H).
+    let (nr, ni, dr, di) = (1.0, 2.0 * zeta * r, 1.0 - r * r, 2.0 * zeta * r);
+    let d2 = dr * dr + di * di;
+    let (hr, hi) = ((nr * dr + ni * di) / d2, (ni * dr - nr * di) / d2);
+    let (x_amp, phase) = (y_amp * hr.hypot(hi), hi.atan2(hr));
+    let t = k as f64 * PERIOD_NS as f64 * 1e-9;
+    let (sy, cy) = (w * t).sin_cos();
+    let (sx, cx) = (w * t + phase).sin_cos();
+    let h3 = if semi_active { 0.03 * x_amp } else { 0.0 };
+    let (s3, c3) = (3.0 * (w * t + phase)).sin_cos();
+    let y = y_amp * sy;
+    let x = x_amp * sx + h3 * s3;
+    let (v_base, v_mass) = (y_amp * w * cy, x_amp * w * cx + 3.0 * w * h3 * c3);
+    let (a_base, a_mass) = (-w * w * y, -w * w * x_amp * sx - 9.0 * w * w * h3 * s3);
+    let (x_rel, v_rel) = (x - y, v_mass - v_base);
+    let valid = k >= 400;
+    let (branch, fraction) = match step.law {
+        LawKind::Passive { fraction } => (Branch::Constant, fraction),
+        _ if x_rel * v_rel <= 0.0 => (Branch::Low, 0.0),
+        LawKind::Nrs { gamma, .. } if gamma < 1.0 => (Branch::High, gamma),
+        _ => (Branch::Max, 1.0),
+    };
+    let requested_a = fraction * i_max;
+    let fail_safe = (!valid).then_some(FailCause::EstimatorSettling);
+    let current_a = if valid { requested_a } else { 0.0 };
+    // m = 6.78 kg; c = 2 zeta_max fraction w_n m.
+    let force = -2.0 * zeta_max * fraction * wn * 6.78 * v_rel + 0.5 * noise(k, 3);
+    Record {
+        cycle: k,
+        t_ns: k * PERIOD_NS,
+        a_base: a_base + 0.02 * noise(k, 0),
+        a_mass: a_mass + 0.02 * noise(k, 1),
+        x_rel: x_rel + 5e-6 * noise(k, 2),
+        force,
+        status: [SignalStatus::Fresh; 4],
+        states: States {
+            t_ns: k * PERIOD_NS,
+            x_rel,
+            v_rel,
+            v_mass,
+            v_base,
+            sx: sign(x_rel),
+            sv: sign(v_rel),
+            s_vmass: sign(v_mass),
+            s_vbase: sign(v_base),
+            valid,
+        },
+        law_id: step.law.id(),
+        branch,
+        fraction,
+        requested_a,
+        current_a,
+        fail_safe,
+        read_failed: false,
+        external_fault: None,
+    }
 }
