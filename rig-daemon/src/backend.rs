@@ -4,7 +4,7 @@
 use controllers::estimator::truth_states;
 use controllers::States;
 use hal::{Command, HalError, Rig, Sample};
-use sim_hal::SimRig;
+use sim_hal::{Excitation, PreparedExcitation, SimError, SimRig};
 
 use crate::config::{BackendKind, ConfigError, DaemonConfig, StallConfig};
 use crate::cycle::SignSource;
@@ -75,6 +75,22 @@ impl Backend {
                 Some(truth_states(t_ns, t.x_rel, t.v_rel, t.v_rel + t.v_base, t.v_base))
             }
             Backend::Sim(_) => None,
+        }
+    }
+
+    /// Make excitation `e` ready for an allocation-free switch at a cycle boundary. A simulated rig
+    /// prepares its base drive; a real rig will generate `e` as its shaker drive output.
+    pub fn prepare_excitation(&self, e: &Excitation) -> Result<PreparedExcitation, SimError> {
+        match self {
+            Backend::Sim(s) => s.rig.prepare_excitation(e.clone()),
+        }
+    }
+
+    /// Switch to a prepared excitation now (`p` receives the old one). Allocates nothing.
+    #[inline]
+    pub fn switch_excitation(&mut self, p: &mut PreparedExcitation) {
+        match self {
+            Backend::Sim(s) => s.rig.swap_excitation(p),
         }
     }
 

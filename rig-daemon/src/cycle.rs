@@ -119,6 +119,17 @@ impl Cycle {
         self.law = law;
     }
 
+    /// Swap the current map at a cycle boundary without allocating: `map` receives the old one. The
+    /// caller has checked it against the limits (see `experiment::Schedule::new`).
+    pub fn swap_current_map(&mut self, map: &mut CurrentMap) {
+        std::mem::swap(&mut self.map, map);
+    }
+
+    /// The current map in force.
+    pub fn current_map(&self) -> &CurrentMap {
+        &self.map
+    }
+
     /// The safety stage (limits, current fail-safe cause).
     pub fn safety(&self) -> &Safety {
         &self.safety

@@ -77,7 +77,7 @@ impl Lockstep {
                 SignSource::Estimator => None,
             };
             let out = self.cycle.step(sample.as_ref(), t_states.as_ref(), None);
-            let record = Record::new(self.k, sample.as_ref(), law_id, &out);
+            let record = Record::new(self.k, sample.as_ref(), law_id, &out, None);
             // The sim rig cannot fail a write; a fault schedule would report through read().
             let _ = self.rig.write(&hal::Command { current: out.current_a, shaker: None });
             observe(&Step { record: &record, out: &out, truth: &truth });

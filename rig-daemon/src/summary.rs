@@ -191,6 +191,8 @@ pub struct Summary {
     pub exec_us: Percentiles,
     /// Time per law, s.
     pub law_time_s: BTreeMap<String, f64>,
+    /// Experiment steps applied, steps in the plan, and whether it ran to its end (`None` without a plan).
+    pub experiment_steps: Option<(usize, usize, bool)>,
     /// Time in fail-safe per cause, s.
     pub fail_safe_time_s: BTreeMap<String, f64>,
     /// Entries into fail-safe per cause.
@@ -316,6 +318,7 @@ impl Summary {
             latency_us: Percentiles::of(&r.latency),
             exec_us: Percentiles::of(&r.exec),
             law_time_s,
+            experiment_steps: r.steps,
             fail_safe_time_s,
             fail_safe_transitions,
             fail_safe_leaves: r.fail_safe_leaves,
@@ -352,6 +355,10 @@ impl Summary {
             },
             if rt.memory_locked { ", memory locked" } else { ", memory not locked" },
         );
+        if let Some((done, total, completed)) = self.experiment_steps {
+            let how = if completed { "complete" } else { "stopped before its end" };
+            let _ = writeln!(t, "  experiment  {done} of {total} steps applied ({how})");
+        }
         let sim = self.simulated_s.map_or(String::new(), |s| format!(", {s:.3} s simulated"));
         let _ = writeln!(
             t,

@@ -65,11 +65,27 @@ fn the_rt_loop_does_not_allocate_after_warm_up() {
     // After the estimator settles (0.75 s): an overrun, the overrun fail-safe, its recovery.
     cfg.test.stalls = vec![StallConfig { at_cycle: 900, periods: 2 }];
     let (mut backend, mut cycle) = cfg.build().unwrap();
+    // Experiment steps after the warm-up switch law, current map and excitation on the RT thread.
+    let plan = rig_daemon::experiment::parse(
+        "name = \"alloc\"\n\
+         [[block]]\nkind = \"step\"\nname = \"a\"\nlaw = { law = \"passive\" }\nduration_s = 0.95\n\
+         excitation = { kind = \"sine\", amplitude_m = 0.002, freq_hz = 9.0 }\n\
+         [[block]]\nkind = \"step\"\nname = \"b\"\nlaws = [{ law = \"rakheja-sankar\" }, { law = \"nrs\" }]\n\
+         i_max_a = [0.3, 0.2]\nduration_s = 0.05\n\
+         excitation = { kind = \"stepped-sine\", amplitude_m = 0.002, freqs_hz = [7.0, 11.0], dwell_s = 0.1 }\n",
+        "alloc plan",
+        &cfg.cycle.current_map,
+    )
+    .unwrap();
+    let mut schedule =
+        rig_daemon::experiment::Schedule::new(&plan, cfg.sim.period_ns, &cfg.cycle.limits, Some(&backend)).unwrap();
+    assert!(schedule.start_cycle(1) > WARM_UP && schedule.end_cycle() <= 1200);
     let info = RunInfo {
         config_toml: toml::to_string(&cfg).unwrap(),
         period_ns: cfg.sim.period_ns,
         backend: "sim".into(),
         started_unix_ns: 0,
+        ..Default::default()
     };
     let (logger, sink) = Logger::start(&cfg.log, info).unwrap();
     let shared = Arc::new(Shared::default());
@@ -91,7 +107,9 @@ fn the_rt_loop_does_not_allocate_after_warm_up() {
         };
         let (setup, _guard) = os::setup(&request);
         println!("RT setup: {}", setup.line(OnRefused::BestEffort).unwrap_or_else(|| "granted".into()));
-        run_loop(&mut backend, &mut cycle, &loop_cfg, &sink, &thread_shared, Some(hook))
+        let r = run_loop(&mut backend, &mut cycle, &loop_cfg, &sink, &thread_shared, Some(hook), Some(&mut schedule));
+        assert_eq!(schedule.applied(), schedule.len(), "every step was applied");
+        r
     })
     .join()
     .unwrap();

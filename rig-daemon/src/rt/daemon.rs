@@ -48,6 +48,8 @@ pub struct RunOptions {
     pub duration_s: Option<f64>,
     /// Write the summary as JSON here.
     pub summary_json: Option<PathBuf>,
+    /// Run this experiment plan (its length replaces `rt.duration_s` unless `duration_s` is given).
+    pub experiment: Option<PathBuf>,
 }
 
 /// A finished run.
@@ -66,6 +68,16 @@ pub fn run(opts: &RunOptions) -> anyhow::Result<Outcome> {
         cfg.rt.duration_s = d;
     }
     let (mut backend, mut cycle) = cfg.build().map_err(|e| anyhow!("{}: {e}", opts.config.display()))?;
+    let plan = match &opts.experiment {
+        Some(p) => Some(crate::experiment::load(p, &cfg.cycle.current_map)?),
+        None => None,
+    };
+    let mut schedule = match &plan {
+        Some((spec, _)) => {
+            Some(crate::experiment::Schedule::new(spec, backend.period_ns(), &cfg.cycle.limits, Some(&backend))?)
+        }
+        None => None,
+    };
     backend.open().map_err(|e| anyhow!("opening the {} backend: {e}", backend.kind()))?;
     let period_ns = backend.period_ns();
     let backend_kind = backend.kind().to_string();
@@ -83,8 +95,16 @@ pub fn run(opts: &RunOptions) -> anyhow::Result<Outcome> {
         cpu_dma_latency: cfg.rt.cpu_dma_latency,
     };
     let on_refused = cfg.rt.on_refused;
-    let max_deadlines =
+    let mut max_deadlines =
         (cfg.rt.duration_s > 0.0).then(|| ((cfg.rt.duration_s * 1e9) / period_ns as f64).ceil().max(1.0) as u64);
+    if let Some(s) = &schedule {
+        // The plan's length, unless --duration asks for less.
+        let end = s.end_cycle();
+        max_deadlines = Some(match opts.duration_s {
+            Some(_) => max_deadlines.map_or(end, |d| d.min(end)),
+            None => end,
+        });
+    }
     let mut loop_cfg = LoopConfig {
         max_deadlines,
         overrun: cfg.overrun.clone(),
@@ -106,7 +126,7 @@ pub fn run(opts: &RunOptions) -> anyhow::Result<Outcome> {
             }
             // The main thread says go (with the log sink) or stop (None).
             let sink = go_rx.recv().ok().flatten()?;
-            let r = run_loop(&mut backend, &mut cycle, &loop_cfg, &sink, &thread_shared, None);
+            let r = run_loop(&mut backend, &mut cycle, &loop_cfg, &sink, &thread_shared, None, schedule.as_mut());
             drop(dma_guard);
             Some(r)
         })
@@ -133,7 +153,18 @@ pub fn run(opts: &RunOptions) -> anyhow::Result<Outcome> {
         .unwrap_or_else(|e| format!("# config could not be serialised: {e}"));
     let started_unix_ns = SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
     let (logger, sink) = if cfg.log.enabled {
-        let info = RunInfo { config_toml, period_ns, backend: backend_kind.clone(), started_unix_ns };
+        let (experiment_json, experiment_toml) = match &plan {
+            Some((spec, text)) => (serde_json::to_string(spec).context("serialising the plan")?, text.clone()),
+            None => (String::new(), String::new()),
+        };
+        let info = RunInfo {
+            config_toml,
+            period_ns,
+            backend: backend_kind.clone(),
+            started_unix_ns,
+            experiment_json,
+            experiment_toml,
+        };
         match Logger::start(&cfg.log, info) {
             Ok((l, s)) => (Some(l), s),
             Err(e) => {

@@ -27,6 +27,7 @@ use crate::backend::Backend;
 use crate::config::OverrunConfig;
 use crate::cycle::Cycle;
 use crate::events::{Event, EventKind, LogMsg};
+use crate::experiment::Schedule;
 use crate::histogram::Histogram;
 use crate::log::LogSink;
 use crate::record::{Record, Timing};
@@ -224,6 +225,8 @@ pub struct LoopReport {
     pub thread_cpu_ns: u64,
     /// Messages the sink had dropped when the loop ended.
     pub sink_dropped: u64,
+    /// Experiment steps applied, steps in the plan, and whether it ran to its end, when one ran.
+    pub steps: Option<(usize, usize, bool)>,
 }
 
 impl LoopReport {
@@ -257,6 +260,7 @@ impl LoopReport {
             sim_time_ns: None,
             thread_cpu_ns: 0,
             sink_dropped: 0,
+            steps: None,
         }
     }
 
@@ -289,13 +293,14 @@ pub fn run_loop(
     sink: &LogSink,
     shared: &Shared,
     hook: Option<CycleHook>,
+    mut schedule: Option<&mut Schedule>,
 ) -> LoopReport {
     let period = backend.period_ns();
     let mut rep = LoopReport::new(period);
     let mut out = Out { sink, events: EventCounts::default() };
     let mut policy = OverrunPolicy::new(&cfg.overrun);
     let law = *cycle.law().kind();
-    let law_id = law.id();
+    let mut law_id = law.id();
     rep.law_names[law_id as usize % SLOTS] = law.name();
     // Report log drops about once a second.
     let drops_every = (1_000_000_000 / period).max(1);
@@ -332,6 +337,20 @@ pub fn run_loop(
                 None
             }
         };
+        // Experiment steps due at this cycle: switched after the read (the sample closes the old
+        // step) and before the law decides (the cycle is the new step's first).
+        if let Some(s) = schedule.as_deref_mut() {
+            while let Some(i) = s.due(k) {
+                let applied = s.apply(i, cycle, Some(&mut *backend));
+                sink.push(LogMsg::Step { index: i as u32, cycle: k, t_ns });
+                if let Some(law) = applied.law_changed {
+                    law_id = law.id();
+                    rep.law_names[law_id as usize % SLOTS] = law.name();
+                    sink.push(LogMsg::Params { cycle: k, t_ns, law });
+                    out.event(k, t_ns, EventKind::LawChanged(law));
+                }
+            }
+        }
         let truth = backend.truth_states(t_ns);
         let external = policy.fail_safe().then_some(FailCause::Overrun);
         let o = cycle.step(sample.as_ref(), truth.as_ref(), external);
@@ -374,7 +393,7 @@ pub fn run_loop(
             overruns: rep.overruns,
             missed: rep.missed,
         };
-        sink.push(LogMsg::Cycle(Record::new(k, sample.as_ref(), law_id, &o), timing));
+        sink.push(LogMsg::Cycle(Record::new(k, sample.as_ref(), law_id, &o, external), timing));
         rep.latency.record(timing.latency_ns());
         rep.exec.record(timing.exec_ns() as i64);
         rep.cycles += 1;
@@ -430,6 +449,11 @@ pub fn run_loop(
         }
     };
 
+    if let Some(s) = schedule.as_deref() {
+        let completed = s.applied() == s.len() && k >= s.end_cycle();
+        rep.steps = Some((s.applied(), s.len(), completed));
+        sink.push(LogMsg::PlanEnd { index: s.applied() as u32, cycle: k, t_ns, completed });
+    }
     rep.sim_time_ns = backend.sim_time_ns();
     // The fail-safe current is the last thing the HAL sees.
     rep.final_write_ok = backend.write(&Command { current: cfg.fail_safe_a, shaker: None }).is_ok();

@@ -1,0 +1,137 @@
+//! A plan compiled for one run: each step's start cycle and everything it switches in, built before
+//! the first cycle so that switching at a cycle boundary allocates nothing (the RT thread calls it).
+
+use controllers::current_map::CurrentMap;
+use controllers::{Law, LawKind};
+use sim_hal::PreparedExcitation;
+
+use super::spec::PlanSpec;
+use crate::backend::Backend;
+use crate::cycle::Cycle;
+use crate::safety::LimitsConfig;
+
+/// Why a plan cannot run with this config.
+#[derive(Debug, thiserror::Error)]
+#[error("experiment plan, step {index} (\"{label}\"): {message}")]
+pub struct ScheduleError {
+    /// Step index.
+    pub index: usize,
+    /// Step label.
+    pub label: String,
+    /// What is wrong and what to change.
+    pub message: String,
+}
+
+/// The compiled plan.
+pub struct Schedule {
+    starts: Vec<u64>,
+    end: u64,
+    laws: Vec<Law>,
+    maps: Vec<CurrentMap>,
+    excitations: Vec<Option<PreparedExcitation>>,
+    next: usize,
+}
+
+/// What applying a step changed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Applied {
+    /// The step index.
+    pub index: usize,
+    /// The law, if it differs from the one before.
+    pub law_changed: Option<LawKind>,
+}
+
+/// The cycle at which something `s` seconds after the start happens: the first at or after it.
+pub fn cycle_at(s: f64, period_ns: u64) -> u64 {
+    let ns = (s * 1e9).round().max(0.0) as u64;
+    ns.div_ceil(period_ns.max(1))
+}
+
+impl Schedule {
+    /// Compile `plan` for a run at `period_ns` under `limits`. With a backend, every excitation is
+    /// prepared on it (and checked against its control rate); without (replay), excitations are skipped.
+    pub fn new(
+        plan: &PlanSpec,
+        period_ns: u64,
+        limits: &LimitsConfig,
+        backend: Option<&Backend>,
+    ) -> Result<Schedule, ScheduleError> {
+        let n = plan.steps.len();
+        let mut s = Schedule {
+            starts: Vec::with_capacity(n),
+            end: cycle_at(plan.duration_s(), period_ns),
+            laws: Vec::with_capacity(n),
+            maps: Vec::with_capacity(n),
+            excitations: Vec::with_capacity(n),
+            next: 0,
+        };
+        for step in &plan.steps {
+            let err = |message: String| ScheduleError { index: step.index, label: step.label.clone(), message };
+            s.starts.push(cycle_at(step.start_s, period_ns));
+            s.laws.push(Law::new(step.law).map_err(|e| err(e.to_string()))?);
+            let map = CurrentMap::new(&step.current_map).map_err(|e| err(e.to_string()))?;
+            if map.i_max() > limits.i_max_a * (1.0 + 1e-12) {
+                return Err(err(format!(
+                    "its current map reaches {} A, above limits.i_max_a = {} A of the config; lower the plan's \
+                     i_max_a or raise the limit",
+                    map.i_max(),
+                    limits.i_max_a
+                )));
+            }
+            s.maps.push(map);
+            let prepared = match (&step.excitation, backend) {
+                (Some(e), Some(b)) => Some(b.prepare_excitation(e).map_err(|e| err(e.to_string()))?),
+                _ => None,
+            };
+            s.excitations.push(prepared);
+        }
+        Ok(s)
+    }
+
+    /// Number of steps.
+    pub fn len(&self) -> usize {
+        self.starts.len()
+    }
+
+    /// True for a plan without steps.
+    pub fn is_empty(&self) -> bool {
+        self.starts.is_empty()
+    }
+
+    /// Cycle at which the plan ends.
+    pub fn end_cycle(&self) -> u64 {
+        self.end
+    }
+
+    /// Start cycle of step `i`.
+    pub fn start_cycle(&self, i: usize) -> u64 {
+        self.starts[i]
+    }
+
+    /// The next step to apply before cycle `k`, if one is due. Call until `None`: a deadline skip can
+    /// pass several starts at once, and each is applied (and logged) in order.
+    #[inline]
+    pub fn due(&self, k: u64) -> Option<usize> {
+        (self.next < self.starts.len() && self.starts[self.next] <= k).then_some(self.next)
+    }
+
+    /// Steps applied so far.
+    pub fn applied(&self) -> usize {
+        self.next
+    }
+
+    /// Apply step `i` (the one [`Schedule::due`] returned): law and current map into the cycle, the
+    /// excitation into the backend. Swaps only: allocates and frees nothing.
+    #[inline]
+    pub fn apply(&mut self, i: usize, cycle: &mut Cycle, backend: Option<&mut Backend>) -> Applied {
+        let law = self.laws[i];
+        let law_changed = (cycle.law().kind() != law.kind()).then_some(*law.kind());
+        cycle.set_law(law);
+        cycle.swap_current_map(&mut self.maps[i]);
+        if let (Some(p), Some(b)) = (self.excitations[i].as_mut(), backend) {
+            b.switch_excitation(p);
+        }
+        self.next = self.next.max(i + 1);
+        Applied { index: i, law_changed }
+    }
+}
