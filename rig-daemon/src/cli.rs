@@ -32,8 +32,18 @@ pub enum Command {
     /// Exit codes: 0 stopped by SIGTERM/SIGINT or after the duration; 1 run-time failure; 2 bad config or
     /// start-up error; 3 stopped by the overrun policy; 4 real-time setup refused with rt.on_refused = "fail".
     Run(RunArgs),
-    /// Check a daemon config without running it: prints "ok: <what it would run>" or the error (exit 2).
+    /// Feed a log's samples through the cycle again: with the logged law every command must come out
+    /// bit for bit the same (exit 1 if not); with --law / --set, what another law would have commanded.
+    Replay(ReplayArgs),
+    /// Run an experiment plan on the simulated rig in lockstep (no sleeping), logging it to MCAP as
+    /// `rig run --experiment` would.
+    Sim(SimArgs),
+    /// Check a daemon config without running it: prints "ok: WHAT IT WOULD RUN" or the error (exit 2).
     CheckConfig(CheckConfigArgs),
+    /// Analyse an MCAP log: per-step transmissibility, harmonics, spectra, response times (JSON, SVG).
+    Analyze(crate::analysis::AnalyzeArgs),
+    /// Export a log as CSV tables (state by default; timing, events, params, experiment on request).
+    Export(crate::export::ExportArgs),
 }
 
 /// `rig run` options.
@@ -48,6 +58,68 @@ pub struct RunArgs {
     /// Also write the run summary as JSON here.
     #[arg(long)]
     pub summary_json: Option<PathBuf>,
+    /// Run this experiment plan (TOML; docs/experiments.md). The run ends with the plan unless
+    /// --duration stops it earlier.
+    #[arg(long)]
+    pub experiment: Option<PathBuf>,
+}
+
+/// `rig replay` options.
+#[derive(Debug, Args)]
+#[command(allow_negative_numbers = true)]
+pub struct ReplayArgs {
+    /// The log to replay.
+    pub log: PathBuf,
+    /// Replay with this law instead of the logged one(s): passive, rakheja-sankar (rs), nrs, skyhook,
+    /// groundhook, lrd (default parameters; change them with --set).
+    #[arg(long)]
+    pub law: Option<String>,
+    /// Set a law parameter, e.g. --set gamma=0.6 (repeatable; applies to --law or the logged law).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Write the replayed cycles to this MCAP file (same layout; open it beside the original in Foxglove).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Write the replay report as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
+
+impl ReplayArgs {
+    /// The replay these options describe.
+    pub fn to_options(&self) -> anyhow::Result<crate::replay::ReplayOptions> {
+        let law = match &self.law {
+            Some(n) => Some(LawKind::from_name(n.trim()).map_err(|e| anyhow::anyhow!("--law: {e}"))?),
+            None => None,
+        };
+        let mut set = Vec::new();
+        for kv in &self.set {
+            let Some((k, v)) = kv.split_once('=') else {
+                bail!("--set '{kv}': expected KEY=VALUE, e.g. --set beta=0.1");
+            };
+            let value: f64 = v.trim().parse().with_context(|| format!("--set '{kv}': '{v}' is not a number"))?;
+            set.push((k.trim().to_string(), value));
+        }
+        Ok(crate::replay::ReplayOptions { log: self.log.clone(), law, set, out: self.out.clone() })
+    }
+}
+
+/// `rig sim` options.
+#[derive(Debug, Args)]
+pub struct SimArgs {
+    /// The experiment plan to run (TOML; docs/experiments.md).
+    #[arg(long)]
+    pub experiment: PathBuf,
+    /// Daemon config for the simulated rig, the cycle and the log (default: built-in defaults, the
+    /// thesis test bed with the MR damper).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Write the log into this directory (overrides log.dir).
+    #[arg(long)]
+    pub log_dir: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
 }
 
 /// `rig check-config` options.
@@ -55,6 +127,9 @@ pub struct RunArgs {
 pub struct CheckConfigArgs {
     /// Daemon config to check.
     pub file: PathBuf,
+    /// Also check this experiment plan against the config (limits, control rate).
+    #[arg(long)]
+    pub experiment: Option<PathBuf>,
 }
 
 /// `rig sweep` options. Options override the config file, which overrides the defaults.
@@ -171,6 +246,19 @@ pub struct BenchArgs {
     /// Path of the numpy baseline script.
     #[arg(long, default_value = "bench/numpy_sweep.py")]
     pub numpy_script: PathBuf,
+    /// Cycles of the synthetic stepped-sine log for the log-analysis benchmark (0 skips it; 7200000 is
+    /// one hour at 2 kHz, the figure).
+    #[arg(long, default_value_t = 0)]
+    pub analysis_cycles: u64,
+    /// Benchmark the analysis on this log instead of writing a synthetic one.
+    #[arg(long)]
+    pub analysis_log: Option<PathBuf>,
+    /// Run only the log-analysis benchmark.
+    #[arg(long)]
+    pub analysis_only: bool,
+    /// Path of the Python MCAP reader baseline script.
+    #[arg(long, default_value = "bench/py_mcap_read.py")]
+    pub py_mcap_script: PathBuf,
 }
 
 /// Parse `START:STOP:STEP` (inclusive of STOP within half a step) or `a,b,c`.

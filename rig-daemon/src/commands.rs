@@ -5,7 +5,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use crate::cli::{CheckConfigArgs, Cli, Command, PredictArgs, RunArgs, SweepArgs};
+use crate::cli::{CheckConfigArgs, Cli, Command, PredictArgs, ReplayArgs, RunArgs, SimArgs, SweepArgs};
 
 /// Run the parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
@@ -15,6 +15,10 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Bench(a) => crate::bench::run(&a),
         Command::Run(a) => run_daemon(&a),
         Command::CheckConfig(a) => check_config(&a),
+        Command::Analyze(a) => crate::analysis::run_cli(&a),
+        Command::Export(a) => crate::export::run(&a),
+        Command::Sim(a) => sim(&a),
+        Command::Replay(a) => replay(&a),
     }
 }
 
@@ -29,6 +33,7 @@ fn run_daemon(a: &RunArgs) -> anyhow::Result<()> {
         config: a.config.clone(),
         duration_s: a.duration,
         summary_json: a.summary_json.clone(),
+        experiment: a.experiment.clone(),
     };
     let outcome = crate::rt::daemon::run(&opts)?;
     if outcome.exit_code != 0 {
@@ -40,8 +45,20 @@ fn run_daemon(a: &RunArgs) -> anyhow::Result<()> {
 /// `rig check-config FILE`: parse, validate and build everything a run would, touching no hardware.
 fn check_config(a: &CheckConfigArgs) -> anyhow::Result<()> {
     let cfg = crate::config::DaemonConfig::load(&a.file)?;
-    cfg.validate().map_err(|e| anyhow::anyhow!("{}: {e}", a.file.display()))?;
+    let (backend, _) = cfg.build().map_err(|e| anyhow::anyhow!("{}: {e}", a.file.display()))?;
     println!("ok: {}", cfg.describe());
+    if let Some(path) = &a.experiment {
+        let (plan, _) = crate::experiment::load(path, &cfg.cycle.current_map)?;
+        let s =
+            crate::experiment::Schedule::new(&plan, hal::Rig::period_ns(&backend), &cfg.cycle.limits, Some(&backend))?;
+        println!(
+            "ok: experiment {}: {} steps, {:.1} s ({} cycles)",
+            plan.name,
+            plan.steps.len(),
+            plan.duration_s(),
+            s.end_cycle()
+        );
+    }
     Ok(())
 }
 
@@ -100,6 +117,45 @@ fn predict(a: &PredictArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&preds)?);
     } else {
         print!("{}", crate::predict::table(a, &preds));
+    }
+    Ok(())
+}
+
+/// `rig sim --experiment PLAN`: lockstep run, then where the log is and how fast it went.
+fn sim(a: &SimArgs) -> anyhow::Result<()> {
+    let opts = crate::experiment::lockstep::SimOptions {
+        config: a.config.clone(),
+        experiment: a.experiment.clone(),
+        log_dir: a.log_dir.clone(),
+        quiet: a.quiet,
+    };
+    let out = crate::experiment::lockstep::run(&opts)?;
+    println!(
+        "experiment {}: {} steps, {} cycles, {:.1} simulated s in {:.2} s wall ({:.0} x real time)",
+        out.plan.name,
+        out.plan.steps.len(),
+        out.cycles,
+        out.sim_s,
+        out.wall_s,
+        out.sim_s / out.wall_s.max(1e-9)
+    );
+    for f in &out.log.files {
+        println!("log: {}", f.display());
+    }
+    Ok(())
+}
+
+/// `rig replay LOG`: the report; exit 1 when the logged law does not reproduce the logged commands.
+fn replay(a: &ReplayArgs) -> anyhow::Result<()> {
+    let opts = a.to_options()?;
+    let rep = crate::replay::replay(&opts)?;
+    print!("{}", rep.text());
+    if let Some(path) = &a.json {
+        let text = serde_json::to_string_pretty(&rep)?;
+        std::fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))?;
+    }
+    if rep.law.is_none() && !rep.all_identical() {
+        std::process::exit(1);
     }
     Ok(())
 }
