@@ -5,6 +5,7 @@ use serde::{Deserialize, Serialize};
 use crate::damper::DamperConfig;
 use crate::error::{finite, SimError};
 use crate::excitation::Excitation;
+use crate::faults::{FaultConfig, RandomFaults};
 use crate::plant::PlantConfig;
 use crate::sensors::SensorsConfig;
 
@@ -36,6 +37,10 @@ pub struct SimConfig {
     pub initial_x_rel_m: f64,
     /// Initial relative velocity x_r', m/s.
     pub initial_v_rel_mps: f64,
+    /// Scheduled faults (`[[sim.faults]]`, docs/faults.md).
+    pub faults: Vec<FaultConfig>,
+    /// A seeded random fault schedule added to `faults` (`[sim.random_faults]`).
+    pub random_faults: Option<RandomFaults>,
 }
 
 impl Default for SimConfig {
@@ -50,6 +55,8 @@ impl Default for SimConfig {
             seed: 1,
             initial_x_rel_m: 0.0,
             initial_v_rel_mps: 0.0,
+            faults: Vec::new(),
+            random_faults: None,
         }
     }
 }
@@ -62,9 +69,9 @@ impl SimConfig {
         }
         let step = self.physics_step_ns;
         let n = self.period_ns.checked_div(step).unwrap_or(0);
-        if step == 0 || self.period_ns % step != 0 || !(MIN_SUBSTEPS..=MAX_SUBSTEPS).contains(&n) {
+        if step == 0 || !self.period_ns.is_multiple_of(step) || !(MIN_SUBSTEPS..=MAX_SUBSTEPS).contains(&n) {
             let examples: Vec<String> = (MIN_SUBSTEPS..=MAX_SUBSTEPS)
-                .filter(|k| self.period_ns % k == 0)
+                .filter(|k| self.period_ns.is_multiple_of(*k))
                 .take(5)
                 .map(|k| (self.period_ns / k).to_string())
                 .collect();
@@ -83,7 +90,8 @@ impl SimConfig {
         self.sensors.validate()?;
         self.excitation.validate(self.period_ns)?;
         finite("initial_x_rel_m", self.initial_x_rel_m)?;
-        finite("initial_v_rel_mps", self.initial_v_rel_mps)
+        finite("initial_v_rel_mps", self.initial_v_rel_mps)?;
+        crate::faults::validate(&self.faults, self.random_faults.as_ref())
     }
 
     /// Physics sub-steps per control period (valid configs only).

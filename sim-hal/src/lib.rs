@@ -45,6 +45,7 @@ pub mod driver;
 pub mod error;
 pub mod excitation;
 mod fast_tanh;
+pub mod faults;
 mod noise;
 pub mod plant;
 pub mod sensors;
@@ -59,6 +60,8 @@ pub use damper::{BoucWenConfig, DamperConfig, IdealDamperConfig, MrDamperConfig}
 pub use driver::DriverConfig;
 pub use error::SimError;
 pub use excitation::{BaseMotion, Excitation};
+use faults::Faults;
+pub use faults::{FaultConfig, FaultKind, FaultSignal, FaultTransition, RandomFaults};
 pub use plant::PlantConfig;
 pub use sensors::{AccelerometerConfig, DaqConfig, LoadCellConfig, SensorsConfig, StringPotConfig};
 
@@ -126,6 +129,8 @@ pub struct SimRig {
     exc_t0_ns: u64,
     /// Bumped by every `set_excitation`, so cached plant maps of an old drive are never reused.
     drive_gen: u64,
+    /// The fault schedule.
+    faults: Faults,
 }
 
 impl SimRig {
@@ -153,6 +158,7 @@ impl SimRig {
             time_ns: 0,
             exc_t0_ns: 0,
             drive_gen: 0,
+            faults: Faults::new(&faults::schedule(&cfg.faults, cfg.random_faults.as_ref()), cfg.period_ns),
         })
     }
 
@@ -221,6 +227,11 @@ impl SimRig {
         self.force = self.damper.force_now(self.plant.x, self.plant.v);
     }
 
+    /// The next fault start or end of the fault schedule, oldest first (the runner logs them).
+    pub fn take_fault_transition(&mut self) -> Option<FaultTransition> {
+        self.faults.take_transition()
+    }
+
     /// Current time, ns since start.
     pub fn time_ns(&self) -> u64 {
         self.time_ns
@@ -254,15 +265,24 @@ impl Rig for SimRig {
     fn read(&mut self) -> Result<Sample, HalError> {
         let force = self.force;
         let phys = Physical { a_base: self.base.a, a_mass: self.plant.a_mass(force), x_rel: self.plant.x, force };
-        let [a_base, a_mass, x_rel, force] = self.sensors.read(phys);
+        let mut sig = self.sensors.read(phys);
+        if !self.faults.is_empty() && self.faults.on_read(self.time_ns / self.cfg.period_ns, &mut sig) {
+            return Err(HalError::Injected("read error (sim fault schedule)"));
+        }
+        let [a_base, a_mass, x_rel, force] = sig;
         Ok(Sample { t_ns: self.time_ns, a_base, a_mass, x_rel, force })
     }
 
     /// Hold `cmd.current` for one period and advance the plant by exactly `period_ns`.
     #[inline]
     fn write(&mut self, cmd: &Command) -> Result<(), HalError> {
-        let i = if cmd.current.is_finite() && cmd.current > 0.0 { cmd.current } else { 0.0 };
-        self.damper.set_command(i);
+        // A failed write leaves the damper on its previous command; the plant runs on regardless.
+        let failed = !self.faults.is_empty() && self.faults.write_fails(self.time_ns / self.cfg.period_ns);
+        if !failed {
+            let i = if cmd.current.is_finite() && cmd.current > 0.0 { cmd.current } else { 0.0 };
+            self.damper.set_command(i);
+        }
+        let result = if failed { Err(HalError::Injected("write error (sim fault schedule)")) } else { Ok(()) };
         let t0 = self.time_ns.wrapping_sub(self.exc_t0_ns);
         self.time_ns = self.time_ns.wrapping_add(self.cfg.period_ns);
         let plant = &mut self.plant;
@@ -279,7 +299,7 @@ impl Rig for SimRig {
                 if done {
                     self.base = a.end;
                     self.force = d.force(plant.v);
-                    return Ok(());
+                    return result;
                 }
             }
         }
@@ -300,7 +320,7 @@ impl Rig for SimRig {
             (Damper::BoucWen(d), true) => plant.advance_bouc_wen(d, acc, &mut NoSink),
             (Damper::BoucWen(d), false) => plant.advance_bouc_wen(d, acc, poles),
         };
-        Ok(())
+        result
     }
 
     fn period_ns(&self) -> u64 {

@@ -62,3 +62,21 @@ fn read_and_write_do_not_allocate() {
         }
     }
 }
+
+#[test]
+fn fault_injection_does_not_allocate() {
+    let r = crate::RandomFaults { seed: 3, count: 200, from_s: 0.0, to_s: 1.4, max_duration_s: 0.05, kinds: vec![] };
+    let cfg = SimConfig { random_faults: Some(r), ..SimConfig::default() };
+    let mut rig = SimRig::new(&cfg).unwrap();
+    let before = allocs();
+    let mut transitions = 0;
+    for _ in 0..3000u64 {
+        let _ = rig.read();
+        let _ = rig.write(&Command { current: 0.2, shaker: None });
+        while rig.take_fault_transition().is_some() {
+            transitions += 1;
+        }
+    }
+    assert_eq!(allocs(), before, "faults allocated");
+    assert!(transitions >= 300, "{transitions} transitions");
+}

@@ -5,6 +5,7 @@ mod alloc_count;
 mod config;
 mod dampers;
 mod fast_models;
+mod faults;
 mod physics;
 mod sensors;
 mod switching;
