@@ -6,6 +6,9 @@
 //!
 //! This crate depends on nothing of ours, so a backend never knows about a controller.
 
+pub mod can;
+#[cfg(target_os = "linux")]
+pub mod comedi;
 mod error;
 mod sample;
 

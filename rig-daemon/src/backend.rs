@@ -8,11 +8,16 @@ use sim_hal::{Excitation, PreparedExcitation, SimError, SimRig};
 
 use crate::config::{BackendKind, ConfigError, DaemonConfig, StallConfig};
 use crate::cycle::SignSource;
+use crate::events::EventKind;
 
 /// The rig the daemon drives.
 pub enum Backend {
     /// The simulated test bed.
     Sim(Box<SimBackend>),
+    /// A comedi DAQ (`[comedi]`).
+    Comedi(Box<crate::comedi_backend::ComediBackend>),
+    /// SocketCAN nodes described by a DBC file (`[can]`, docs/can.md).
+    Can(Box<crate::can::CanBackend>),
 }
 
 impl std::fmt::Debug for Backend {
@@ -34,13 +39,37 @@ impl Backend {
                 })?;
                 Ok(Backend::Sim(Box::new(SimBackend::new(rig, &cfg.test.stalls, cfg.cycle.signs))))
             }
+            BackendKind::Comedi => {
+                if cfg.cycle.signs == SignSource::Truth {
+                    return Err(ConfigError::field(
+                        "cycle.signs",
+                        "truth",
+                        "needs the sim backend: a real rig has no true states; use \"estimator\"",
+                    ));
+                }
+                let spec = cfg.comedi.to_spec(&cfg.cycle.limits)?;
+                Ok(Backend::Comedi(Box::new(crate::comedi_backend::ComediBackend::new(spec))))
+            }
+            BackendKind::Can => {
+                if cfg.cycle.signs == SignSource::Truth {
+                    return Err(ConfigError::field(
+                        "cycle.signs",
+                        "truth",
+                        "needs the sim backend: a real rig has no true states; use \"estimator\"",
+                    ));
+                }
+                Ok(Backend::Can(Box::new(crate::can::CanBackend::new(cfg)?)))
+            }
         }
     }
 
-    /// Open devices (nothing for the sim). Called by the runner, never by `check-config`.
-    pub fn open(&mut self) -> Result<(), HalError> {
+    /// Open devices (nothing for the sim; the comedi DAQ is opened, checked against the config and
+    /// given the fail-safe current). Called by the runner, never by `check-config`.
+    pub fn open(&mut self) -> anyhow::Result<()> {
         match self {
             Backend::Sim(_) => Ok(()),
+            Backend::Comedi(c) => Ok(c.open()?),
+            Backend::Can(c) => Ok(c.open()?),
         }
     }
 
@@ -48,6 +77,8 @@ impl Backend {
     pub fn kind(&self) -> &'static str {
         match self {
             Backend::Sim(_) => "sim",
+            Backend::Comedi(_) => "comedi",
+            Backend::Can(_) => "can",
         }
     }
 
@@ -63,6 +94,10 @@ impl Backend {
     pub fn skip(&mut self, periods: u64) {
         match self {
             Backend::Sim(s) => s.skip(periods),
+            // The world moved on by itself; only the sample the last write took is now old.
+            Backend::Comedi(c) => c.skip(),
+            // The nodes sample on the next SYNC by themselves.
+            Backend::Can(_) => {}
         }
     }
 
@@ -74,7 +109,7 @@ impl Backend {
                 let t = s.rig.truth();
                 Some(truth_states(t_ns, t.x_rel, t.v_rel, t.v_rel + t.v_base, t.v_base))
             }
-            Backend::Sim(_) => None,
+            Backend::Sim(_) | Backend::Comedi(_) | Backend::Can(_) => None,
         }
     }
 
@@ -83,6 +118,14 @@ impl Backend {
     pub fn prepare_excitation(&self, e: &Excitation) -> Result<PreparedExcitation, SimError> {
         match self {
             Backend::Sim(s) => s.rig.prepare_excitation(e.clone()),
+            Backend::Can(c) => c.prepare_excitation(e),
+            Backend::Comedi(_) => Err(SimError::Param {
+                param: "excitation".into(),
+                value: format!("{e:?}"),
+                allowed: "the comedi backend has no excitation generator: its shaker drive (comedi.shaker) \
+                          follows hal::Command::shaker; run experiments with excitations on the sim backend"
+                    .into(),
+            }),
         }
     }
 
@@ -91,6 +134,23 @@ impl Backend {
     pub fn switch_excitation(&mut self, p: &mut PreparedExcitation) {
         match self {
             Backend::Sim(s) => s.rig.swap_excitation(p),
+            // prepare_excitation refuses, so no schedule holds a prepared excitation for it.
+            Backend::Comedi(_) => {}
+            Backend::Can(c) => c.switch_excitation(p),
+        }
+    }
+
+    /// The next start or end of an injected fault (sim fault schedule), for the log.
+    #[inline]
+    pub fn take_fault_event(&mut self) -> Option<EventKind> {
+        match self {
+            Backend::Sim(s) => s.rig.take_fault_transition().map(|t| EventKind::Fault {
+                index: t.index as u32,
+                kind: t.kind.name(),
+                signal: t.signal.name(),
+                start: t.start,
+            }),
+            Backend::Comedi(_) | Backend::Can(_) => None,
         }
     }
 
@@ -98,6 +158,7 @@ impl Backend {
     pub fn sim_time_ns(&self) -> Option<u64> {
         match self {
             Backend::Sim(s) => Some(s.rig.time_ns()),
+            Backend::Comedi(_) | Backend::Can(_) => None,
         }
     }
 
@@ -105,6 +166,8 @@ impl Backend {
     pub fn last_command_a(&self) -> f64 {
         match self {
             Backend::Sim(s) => s.last.current,
+            Backend::Comedi(c) => c.last_command_a(),
+            Backend::Can(c) => c.last().current,
         }
     }
 }
@@ -114,6 +177,8 @@ impl Rig for Backend {
     fn read(&mut self) -> Result<Sample, HalError> {
         match self {
             Backend::Sim(s) => s.read(),
+            Backend::Comedi(c) => c.read(),
+            Backend::Can(c) => c.read(),
         }
     }
 
@@ -121,12 +186,16 @@ impl Rig for Backend {
     fn write(&mut self, cmd: &Command) -> Result<(), HalError> {
         match self {
             Backend::Sim(s) => s.write(cmd),
+            Backend::Comedi(c) => c.write(cmd),
+            Backend::Can(c) => c.write(cmd),
         }
     }
 
     fn period_ns(&self) -> u64 {
         match self {
             Backend::Sim(s) => s.rig.period_ns(),
+            Backend::Comedi(c) => c.spec().period_ns,
+            Backend::Can(c) => c.period_ns(),
         }
     }
 }
@@ -209,7 +278,7 @@ mod tests {
         assert_eq!(b.sim_time_ns(), Some(4 * t));
         assert_eq!(b.read().unwrap().t_ns, 4 * t);
         assert_eq!(b.last_command_a(), 0.2);
-        let Backend::Sim(s) = &b;
+        let Backend::Sim(s) = &b else { panic!("a sim backend") };
         assert!((s.rig().truth().current - 0.2).abs() < 0.2, "the held command drives the damper");
     }
 
@@ -231,7 +300,7 @@ mod tests {
                 b.skip(2); // skips cycles 3 and 4: the stall at 4 never fires
             }
         }
-        let Backend::Sim(s) = &b;
+        let Backend::Sim(s) = &b else { panic!("a sim backend") };
         assert_eq!(s.stalls_fired(), 1);
         assert!(took[2].1 >= 1_000_000, "{took:?}");
     }

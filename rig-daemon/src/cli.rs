@@ -30,7 +30,8 @@ pub enum Command {
     /// Run the real-time daemon: the control loop on a SCHED_FIFO thread against the configured backend.
     ///
     /// Exit codes: 0 stopped by SIGTERM/SIGINT or after the duration; 1 run-time failure; 2 bad config or
-    /// start-up error; 3 stopped by the overrun policy; 4 real-time setup refused with rt.on_refused = "fail".
+    /// start-up error; 3 stopped by the overrun policy; 4 real-time setup refused with rt.on_refused = "fail";
+    /// 5 stopped by the HAL error policy.
     Run(RunArgs),
     /// Feed a log's samples through the cycle again: with the logged law every command must come out
     /// bit for bit the same (exit 1 if not); with --law / --set, what another law would have commanded.
@@ -40,10 +41,18 @@ pub enum Command {
     Sim(SimArgs),
     /// Check a daemon config without running it: prints "ok: WHAT IT WOULD RUN" or the error (exit 2).
     CheckConfig(CheckConfigArgs),
+    /// The simulated bed as a CAN sensor node: answers each SYNC with DBC-encoded sensor frames
+    /// (docs/can.md), so `rig run` with the can backend runs closed loop over any CAN interface.
+    SimNode(crate::can::node::SimNodeArgs),
+    /// Commissioning a CAN rig: list the mapped signals seen, their rates, ages and values, and what is missing.
+    CanCheck(crate::can::check::CanCheckArgs),
     /// Analyse an MCAP log: per-step transmissibility, harmonics, spectra, response times (JSON, SVG).
     Analyze(crate::analysis::AnalyzeArgs),
     /// Export a log as CSV tables (state by default; timing, events, params, experiment on request).
     Export(crate::export::ExportArgs),
+    /// Commissioning of the comedi DAQ: device info, each configured channel's raw and calibrated value,
+    /// the output ranges (reads only; docs/daq.md).
+    DaqCheck(crate::daq_check::DaqCheckArgs),
 }
 
 /// `rig run` options.

@@ -15,8 +15,11 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Bench(a) => crate::bench::run(&a),
         Command::Run(a) => run_daemon(&a),
         Command::CheckConfig(a) => check_config(&a),
+        Command::SimNode(a) => crate::can::node::run(&a),
+        Command::CanCheck(a) => crate::can::check::run(&a),
         Command::Analyze(a) => crate::analysis::run_cli(&a),
         Command::Export(a) => crate::export::run(&a),
+        Command::DaqCheck(a) => crate::daq_check::run(&a),
         Command::Sim(a) => sim(&a),
         Command::Replay(a) => replay(&a),
     }

@@ -59,7 +59,7 @@ impl ConfigError {
 }
 
 /// The backends `[backend] kind` accepts.
-pub const BACKEND_KINDS: &[&str] = &["sim"];
+pub const BACKEND_KINDS: &[&str] = &["sim", "comedi", "can"];
 
 /// Which rig the daemon drives.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -67,6 +67,10 @@ pub enum BackendKind {
     /// The simulated test bed (`[sim]`).
     #[default]
     Sim,
+    /// A comedi DAQ (`[comedi]`, docs/daq.md).
+    Comedi,
+    /// SocketCAN nodes described by a DBC file (`[can]`, docs/can.md).
+    Can,
 }
 
 impl BackendKind {
@@ -74,6 +78,8 @@ impl BackendKind {
     pub fn name(self) -> &'static str {
         match self {
             BackendKind::Sim => "sim",
+            BackendKind::Comedi => "comedi",
+            BackendKind::Can => "can",
         }
     }
 }
@@ -89,8 +95,10 @@ impl<'de> Deserialize<'de> for BackendKind {
         let name = String::deserialize(d)?;
         match name.as_str() {
             "sim" => Ok(BackendKind::Sim),
+            "comedi" => Ok(BackendKind::Comedi),
+            "can" => Ok(BackendKind::Can),
             other => Err(serde::de::Error::custom(format!(
-                "unknown backend \"{other}\": must be one of {} (the socketcan and comedi backends are not built yet)",
+                "unknown backend \"{other}\": must be one of {}",
                 quoted(BACKEND_KINDS)
             ))),
         }
@@ -205,6 +213,16 @@ pub struct TestConfig {
     pub stalls: Vec<StallConfig>,
 }
 
+/// `[hal]`: the HAL error policy. A failed read or write always puts the cycle in fail-safe (and
+/// the next cycle tries again: that is the retry); this says when to give up.
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct HalPolicyConfig {
+    /// Stop the run (exit 5) after this many consecutive cycles with a HAL error; 0 = never (hold the
+    /// fail-safe current and keep retrying every cycle).
+    pub stop_after_consecutive_errors: u64,
+}
+
 /// Everything `rig run` needs.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -219,10 +237,16 @@ pub struct DaemonConfig {
     pub rt: RtConfig,
     /// `[overrun]`: the overrun policy.
     pub overrun: OverrunConfig,
+    /// `[hal]`: what the loop does when the HAL keeps failing.
+    pub hal: HalPolicyConfig,
     /// `[log]`: the MCAP logger.
     pub log: LogConfig,
     /// `[test]`: test hooks (sim only).
     pub test: TestConfig,
+    /// `[comedi]`: the comedi DAQ (with `backend.kind = "comedi"`).
+    pub comedi: crate::comedi_config::ComediConfig,
+    /// `[can]`: the SocketCAN backend (with `backend.kind = "can"`; `rig sim-node`, `rig can-check`).
+    pub can: hal::can::CanConfig,
 }
 
 impl DaemonConfig {
@@ -263,6 +287,8 @@ impl DaemonConfig {
     pub fn period_ns(&self) -> u64 {
         match self.backend.kind {
             BackendKind::Sim => self.sim.period_ns,
+            BackendKind::Comedi => self.comedi.period_ns,
+            BackendKind::Can => self.can.period_ns,
         }
     }
 
@@ -270,6 +296,8 @@ impl DaemonConfig {
     pub fn describe(&self) -> String {
         let period = self.period_ns();
         let backend = match self.backend.kind {
+            BackendKind::Comedi => self.comedi.describe(),
+            BackendKind::Can => crate::can::CanBackend::describe(self),
             BackendKind::Sim => {
                 let s = &self.sim;
                 format!(
@@ -553,7 +581,7 @@ fn locate_buffered(root: &toml::Table) -> Option<(String, String)> {
         T::deserialize(v.clone()).map(drop).map_err(|e| e.message().trim().replace('\n', "; "))
     }
     type Check = fn(&toml::Value) -> Result<(), String>;
-    let checks: [(&str, Check); 16] = [
+    let checks: [(&str, Check); 23] = [
         ("sim.plant", check::<PlantConfig>),
         ("sim.damper", check::<DamperConfig>),
         ("sim.excitation", check::<Excitation>),
@@ -570,6 +598,13 @@ fn locate_buffered(root: &toml::Table) -> Option<(String, String)> {
         ("overrun", check::<OverrunConfig>),
         ("log", check::<LogConfig>),
         ("test", check::<TestConfig>),
+        ("comedi.a_base", check::<crate::comedi_config::AccelChannel>),
+        ("comedi.a_mass", check::<crate::comedi_config::AccelChannel>),
+        ("comedi.x_rel", check::<crate::comedi_config::DisplacementChannel>),
+        ("comedi.force", check::<crate::comedi_config::ForceChannel>),
+        ("comedi.damper", check::<crate::comedi_config::DamperOutput>),
+        ("comedi.shaker", check::<crate::comedi_config::ShakerOutput>),
+        ("comedi", check::<crate::comedi_config::ComediConfig>),
     ];
     for (path, check) in checks {
         let mut v = Some(root);

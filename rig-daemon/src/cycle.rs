@@ -26,6 +26,64 @@ pub enum SignSource {
     Truth,
 }
 
+/// Plausibility limits on the measured signals (`[cycle.plausibility]`; 0 switches a limit off).
+/// A sample beyond one is rejected like a bad one (fail-safe `implausible`, estimator re-settles):
+/// this is what catches a spike that is still inside the sensor's range. Off by default: the
+/// estimator bounds what a spike can do, and the right limits depend on the rig.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlausibilityConfig {
+    /// Largest |a_base| and |a_mass|, m/s^2.
+    pub accel_abs_max_mps2: f64,
+    /// Largest change of a_base or a_mass from one sample to the next, m/s^2.
+    pub accel_step_max_mps2: f64,
+    /// Largest |x_rel|, m.
+    pub x_rel_abs_max_m: f64,
+    /// Largest change of x_rel from one sample to the next, m.
+    pub x_rel_step_max_m: f64,
+}
+
+impl PlausibilityConfig {
+    fn validate(&self) -> Result<(), ParamError> {
+        for (name, v) in [
+            ("plausibility.accel_abs_max_mps2", self.accel_abs_max_mps2),
+            ("plausibility.accel_step_max_mps2", self.accel_step_max_mps2),
+            ("plausibility.x_rel_abs_max_m", self.x_rel_abs_max_m),
+            ("plausibility.x_rel_step_max_m", self.x_rel_step_max_m),
+        ] {
+            controllers::error::check_range(name, v, 0.0, f64::MAX)?;
+        }
+        Ok(())
+    }
+
+    fn enabled(&self) -> bool {
+        self.accel_abs_max_mps2 > 0.0
+            || self.accel_step_max_mps2 > 0.0
+            || self.x_rel_abs_max_m > 0.0
+            || self.x_rel_step_max_m > 0.0
+    }
+
+    /// True when `s` is within every limit (against the previous accepted values `prev`).
+    fn ok(&self, s: &Sample, prev: Option<[f64; 3]>) -> bool {
+        let v = [s.a_base.value, s.a_mass.value, s.x_rel.value];
+        let over = |x: f64, max: f64| max > 0.0 && x.abs() > max;
+        if over(v[0], self.accel_abs_max_mps2)
+            || over(v[1], self.accel_abs_max_mps2)
+            || over(v[2], self.x_rel_abs_max_m)
+        {
+            return false;
+        }
+        match prev {
+            Some(p) => {
+                !(over(v[0] - p[0], self.accel_step_max_mps2)
+                    || over(v[1] - p[1], self.accel_step_max_mps2)
+                    || over(v[2] - p[2], self.x_rel_step_max_m))
+            }
+            None => true,
+        }
+    }
+}
+
 /// Everything the cycle is built from.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -42,6 +100,8 @@ pub struct CycleConfig {
     pub limits: LimitsConfig,
     /// Sign source for the laws.
     pub signs: SignSource,
+    /// Plausibility limits on the measured signals.
+    pub plausibility: PlausibilityConfig,
 }
 
 impl Default for CycleConfig {
@@ -54,6 +114,7 @@ impl Default for CycleConfig {
             shaping: ShapingConfig::default(),
             limits,
             signs: SignSource::Estimator,
+            plausibility: PlausibilityConfig::default(),
         }
     }
 }
@@ -84,6 +145,11 @@ pub struct Cycle {
     shaping: Option<ShapingFilter>,
     safety: Safety,
     signs: SignSource,
+    plausibility: PlausibilityConfig,
+    /// The last sample that passed the plausibility check (a_base, a_mass, x_rel).
+    last_plausible: Option<[f64; 3]>,
+    /// Samples rejected as implausible so far.
+    implausible: u64,
 }
 
 impl Cycle {
@@ -99,6 +165,7 @@ impl Cycle {
             ));
         }
         let shaping = if cfg.shaping.enabled { Some(ShapingFilter::new(&cfg.shaping)?) } else { None };
+        cfg.plausibility.validate()?;
         Ok(Cycle {
             estimator: Estimator::new(&cfg.estimator, period_s)?,
             law: Law::new(cfg.law)?,
@@ -106,6 +173,9 @@ impl Cycle {
             shaping,
             safety,
             signs: cfg.signs,
+            plausibility: cfg.plausibility,
+            last_plausible: None,
+            implausible: 0,
         })
     }
 
@@ -128,6 +198,11 @@ impl Cycle {
     /// The current map in force.
     pub fn current_map(&self) -> &CurrentMap {
         &self.map
+    }
+
+    /// Samples rejected by the plausibility check so far.
+    pub fn implausible_samples(&self) -> u64 {
+        self.implausible
     }
 
     /// The safety stage (limits, current fail-safe cause).
@@ -157,7 +232,13 @@ impl Cycle {
                 // A gap in the data invalidates the filters' memory: re-settle before trusting them.
                 self.estimator.reset();
             }
+            Some(s) if self.plausibility.enabled() && !self.plausibility.ok(s, self.last_plausible) => {
+                self.implausible += 1;
+                fault = fault.or(Some(FailCause::Implausible));
+                self.estimator.reset();
+            }
             Some(s) => {
+                self.last_plausible = Some([s.a_base.value, s.a_mass.value, s.x_rel.value]);
                 out.states = match (self.signs, truth) {
                     // The estimator's output would be ignored: skip its cost in idealised runs.
                     (SignSource::Truth, Some(t)) => *t,

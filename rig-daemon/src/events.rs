@@ -59,6 +59,22 @@ pub enum EventKind {
     },
     /// The law or its parameters changed at this cycle boundary.
     LawChanged(LawKind),
+    /// A fault of the sim rig's fault schedule started or ended (docs/faults.md).
+    Fault {
+        /// Index in the schedule.
+        index: u32,
+        /// Kind, e.g. `nan`.
+        kind: &'static str,
+        /// Signal, e.g. `x-rel` (`all` for HAL faults).
+        signal: &'static str,
+        /// True at the start.
+        start: bool,
+    },
+    /// The HAL failed this many cycles in a row: the HAL error policy stops the run.
+    HalErrorStop {
+        /// Consecutive failed cycles.
+        consecutive: u64,
+    },
     /// A stop was requested (signal number, or 0 for the configured duration / an internal stop).
     Stopping {
         /// The signal, 0 if none.
@@ -78,7 +94,9 @@ impl EventKind {
             EventKind::Safety(SafetyEvent::Enter(FailCause::EstimatorSettling)) => Level::Info,
             EventKind::Safety(_) | EventKind::Overrun { .. } | EventKind::LogDrops { .. } => Level::Warning,
             EventKind::Hal(_) | EventKind::OverrunFailSafe { .. } => Level::Error,
-            EventKind::OverrunStop { .. } => Level::Fatal,
+            EventKind::OverrunStop { .. } | EventKind::HalErrorStop { .. } => Level::Fatal,
+            EventKind::Fault { start: true, .. } => Level::Warning,
+            EventKind::Fault { start: false, .. } => Level::Info,
         }
     }
 }

@@ -5,10 +5,14 @@
 pub mod analysis;
 pub mod backend;
 pub mod bench;
+pub mod can;
 pub mod cli;
+pub mod comedi_backend;
+pub mod comedi_config;
 pub mod commands;
 pub mod config;
 pub mod cycle;
+pub mod daq_check;
 pub mod events;
 pub mod experiment;
 pub mod export;

@@ -52,6 +52,8 @@ pub enum FailCause {
     Operator = 5,
     /// The law or current map produced a non-finite value.
     BadDemand = 6,
+    /// A signal failed the configured plausibility check (`[cycle.plausibility]`: a spike).
+    Implausible = 7,
 }
 
 impl FailCause {
@@ -64,6 +66,7 @@ impl FailCause {
             FailCause::Overrun => "overrun",
             FailCause::Operator => "operator",
             FailCause::BadDemand => "bad-demand",
+            FailCause::Implausible => "implausible",
         }
     }
 }

@@ -217,13 +217,14 @@ pub struct Summary {
     pub resources: Resources,
 }
 
-const CAUSES: [FailCause; 6] = [
+const CAUSES: [FailCause; 7] = [
     FailCause::BadSample,
     FailCause::EstimatorSettling,
     FailCause::HalError,
     FailCause::Overrun,
     FailCause::Operator,
     FailCause::BadDemand,
+    FailCause::Implausible,
 ];
 
 fn events_map(e: &EventCounts) -> BTreeMap<String, u64> {

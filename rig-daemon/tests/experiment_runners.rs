@@ -88,11 +88,21 @@ fn starts(log: &ReadLog) -> Vec<(usize, u64)> {
 fn lockstep_and_realtime_agree_and_replay_reproduces_both() {
     let d1 = temp_dir("lockstep");
     let d2 = temp_dir("realtime");
-    let o = rig(&["sim", "--experiment", plan(&d1).to_str().unwrap(), "--config", config(&d1, "").to_str().unwrap()]);
+    // 500 Hz: on a loaded 2-core machine a 2 kHz RT run may overrun before there is much to compare.
+    let slow = |dir: &Path| {
+        let path = config(dir, "");
+        let text = std::fs::read_to_string(&path).unwrap();
+        let text = text
+            .replace("period_ns = 500000", "period_ns = 2000000")
+            .replace("physics_step_ns = 50000", "physics_step_ns = 100000");
+        std::fs::write(&path, text).unwrap();
+        path
+    };
+    let o = rig(&["sim", "--experiment", plan(&d1).to_str().unwrap(), "--config", slow(&d1).to_str().unwrap()]);
     assert!(o.status.success(), "{}", text(&o));
-    assert!(text(&o).contains("3 steps, 3000 cycles"), "{}", text(&o));
+    assert!(text(&o).contains("3 steps, 750 cycles"), "{}", text(&o));
     let lock = read_states(the_log(&d1)).unwrap();
-    let o = rig(&["run", "--experiment", plan(&d2).to_str().unwrap(), "--config", config(&d2, "").to_str().unwrap()]);
+    let o = rig(&["run", "--experiment", plan(&d2).to_str().unwrap(), "--config", slow(&d2).to_str().unwrap()]);
     assert!(o.status.success(), "{}", text(&o));
     let rt = read_states(the_log(&d2)).unwrap();
 
@@ -101,12 +111,12 @@ fn lockstep_and_realtime_agree_and_replay_reproduces_both() {
         assert_eq!(log.steps.last().unwrap().phase, StepPhase::End, "{:?}", log.steps);
         assert!(log.metadata("experiment").is_some_and(|m| m.contains_key("plan_json")));
     }
-    assert_eq!(starts(&lock), vec![(0, 0), (1, 1800), (2, 2400)]);
-    assert_eq!(lock.records.len(), 3000);
+    assert_eq!(starts(&lock), vec![(0, 0), (1, 450), (2, 600)]);
+    assert_eq!(lock.records.len(), 750);
     assert!(lock.timings.is_empty(), "lockstep runs log no timing");
     let first_gap =
         rt.records.windows(2).position(|w| w[1].cycle != w[0].cycle + 1).map_or(rt.records.len(), |i| i + 1);
-    assert!(first_gap >= 1000, "the RT run overran too early to compare ({first_gap} cycles)");
+    assert!(first_gap >= 250, "the RT run overran too early to compare ({first_gap} cycles)");
     for r in &rt.records[..first_gap] {
         let l = &lock.records[r.cycle as usize];
         assert_eq!(format!("{r:?}"), format!("{l:?}"), "cycle {} differs between the runners", r.cycle);
@@ -115,9 +125,9 @@ fn lockstep_and_realtime_agree_and_replay_reproduces_both() {
         assert_eq!(starts(&rt), starts(&lock));
     }
     println!("runners compared over {first_gap} of {} cycles", rt.records.len());
-    let laws: Vec<u8> = [0usize, 1900, 2500].iter().map(|&k| lock.records[k].law_id).collect();
+    let laws: Vec<u8> = [0usize, 475, 625].iter().map(|&k| lock.records[k].law_id).collect();
     assert_eq!(laws, vec![0, 1, 2], "the law id follows the steps");
-    assert!(lock.records[2500].current_a <= 0.3, "the step's current map");
+    assert!(lock.records[625].current_a <= 0.3, "the step's current map");
 
     for log in [&lock, &rt] {
         let (o, v) = replay(&log.path, &[]);

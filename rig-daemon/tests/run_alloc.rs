@@ -64,6 +64,12 @@ fn the_rt_loop_does_not_allocate_after_warm_up() {
     cfg.overrun.recover_after_s = 0.0;
     // After the estimator settles (0.75 s): an overrun, the overrun fail-safe, its recovery.
     cfg.test.stalls = vec![StallConfig { at_cycle: 900, periods: 2 }];
+    // Injected faults after the warm-up: their events and the fail-safe paths run on the RT thread too.
+    use sim_hal::{FaultConfig, FaultKind, FaultSignal};
+    let fault =
+        |at_s: f64, kind| FaultConfig { at_s, duration_s: 0.005, kind, signal: FaultSignal::XRel, magnitude: 0.0 };
+    cfg.sim.faults =
+        vec![fault(0.96, FaultKind::Nan), fault(1.0, FaultKind::ReadError), fault(1.08, FaultKind::WriteError)];
     let (mut backend, mut cycle) = cfg.build().unwrap();
     // Experiment steps after the warm-up switch law, current map and excitation on the RT thread.
     let plan = rig_daemon::experiment::parse(
@@ -92,6 +98,7 @@ fn the_rt_loop_does_not_allocate_after_warm_up() {
     let loop_cfg = LoopConfig {
         max_deadlines: Some(1200),
         overrun: cfg.overrun.clone(),
+        hal_stop_after: 0,
         fail_safe_a: cfg.cycle.limits.fail_safe_a,
         realtime: false,
     };
@@ -120,6 +127,8 @@ fn the_rt_loop_does_not_allocate_after_warm_up() {
     assert!(report.overrun_fail_safe_entries >= 1, "the overrun entered the overrun fail-safe");
     assert!(report.fail_safe_entries[FailCause::Overrun as usize] >= 1);
     assert!(report.events.safety >= 2, "safety transitions were pushed");
+    assert_eq!(report.events.faults, 6, "each injected fault's start and end");
+    assert!(report.hal_errors >= 10, "injected read and write errors");
     let checked = CHECKED.load(Ordering::Relaxed);
     assert!(checked + WARM_UP + 10 >= report.cycles, "the hook saw the cycles: {checked} of {}", report.cycles);
     assert_eq!(WORST.load(Ordering::Relaxed), 0, "the RT loop allocated after warm-up");

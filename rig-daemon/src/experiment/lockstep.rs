@@ -16,6 +16,7 @@ use crate::cycle::Cycle;
 use crate::events::{Event, EventKind, LogMsg};
 use crate::log::{LogSink, LogStats, Logger, RunInfo};
 use crate::record::{Record, Timing};
+use crate::safety::FailCause;
 
 /// What `rig sim` was asked to do.
 #[derive(Debug, Clone, Default)]
@@ -121,6 +122,7 @@ pub fn run_cycles(
     let event = |cycle: u64, t_ns: u64, kind: EventKind| sink.push_waiting(LogMsg::Event(Event { cycle, t_ns, kind }));
     event(0, 0, EventKind::Started { realtime: false });
     let mut t_ns = 0;
+    let mut write_failed = false;
     for k in 0..end {
         let sample = match backend.read() {
             Ok(s) => {
@@ -132,6 +134,9 @@ pub fn run_cycles(
                 None
             }
         };
+        while let Some(ev) = backend.take_fault_event() {
+            event(k, t_ns, ev);
+        }
         while let Some(i) = schedule.due(k) {
             let applied = schedule.apply(i, cycle, Some(&mut *backend));
             sink.push_waiting(LogMsg::Step { index: i as u32, cycle: k, t_ns });
@@ -142,14 +147,18 @@ pub fn run_cycles(
             }
         }
         let truth = backend.truth_states(t_ns);
-        let o = cycle.step(sample.as_ref(), truth.as_ref(), None);
+        // As the RT loop: after a failed write, fail-safe until a write succeeds.
+        let external = write_failed.then_some(FailCause::HalError);
+        let o = cycle.step(sample.as_ref(), truth.as_ref(), external);
+        write_failed = false;
         if let Err(e) = backend.write(&Command { current: o.current_a, shaker: None }) {
+            write_failed = true;
             event(k, t_ns, EventKind::Hal(e));
         }
         if let Some(ev) = o.event {
             event(k, t_ns, EventKind::Safety(ev));
         }
-        let record = Record::new(k, sample.as_ref(), law_id, &o, None);
+        let record = Record::new(k, sample.as_ref(), law_id, &o, external);
         sink.push_waiting(LogMsg::Cycle(record, Timing { cycle: k, ..Timing::default() }));
         if k % 20_000 == 0 {
             progress(k);

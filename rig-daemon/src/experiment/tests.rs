@@ -105,7 +105,7 @@ fn schedule_checks_limits_and_switches_without_allocating_new_things() {
     assert_eq!(s.due(60), Some(1), "a skip over several starts applies them in order");
     s.apply(1, &mut cycle, Some(&mut backend));
     assert_eq!(cycle.current_map().i_max(), 0.3);
-    let Backend::Sim(sim) = &backend;
+    let Backend::Sim(sim) = &backend else { panic!("a sim backend") };
     assert!(matches!(sim.rig().config().excitation, Excitation::Sine { freq_hz, .. } if freq_hz == 8.0));
 
     let mut limits = cfg.cycle.limits;

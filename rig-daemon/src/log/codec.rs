@@ -95,6 +95,7 @@ fn cause_to(c: Option<FailCause>) -> i32 {
         Some(FailCause::Overrun) => rig::FailCause::Overrun,
         Some(FailCause::Operator) => rig::FailCause::Operator,
         Some(FailCause::BadDemand) => rig::FailCause::BadDemand,
+        Some(FailCause::Implausible) => rig::FailCause::Implausible,
     }) as i32
 }
 
@@ -107,6 +108,7 @@ fn cause_from(v: i32) -> Result<Option<FailCause>, String> {
         rig::FailCause::Overrun => Some(FailCause::Overrun),
         rig::FailCause::Operator => Some(FailCause::Operator),
         rig::FailCause::BadDemand => Some(FailCause::BadDemand),
+        rig::FailCause::Implausible => Some(FailCause::Implausible),
     })
 }
 
@@ -282,6 +284,15 @@ pub fn event_text(kind: &EventKind) -> String {
         EventKind::OverrunStop { total } => format!("overrun policy: stopping after {total} overruns"),
         EventKind::LogDrops { dropped } => format!("dropped {dropped} records (channel full)"),
         EventKind::LawChanged(law) => format!("law changed: {}", law_text(law)),
+        EventKind::Fault { index, kind, signal, start: true } => {
+            format!("injected fault {index} starts: {kind} on {signal}")
+        }
+        EventKind::Fault { index, kind, signal, start: false } => {
+            format!("injected fault {index} ends: {kind} on {signal}")
+        }
+        EventKind::HalErrorStop { consecutive } => {
+            format!("hal error policy: stopping after {consecutive} consecutive failed cycles")
+        }
         EventKind::Stopping { signal: 0 } => "stopping (end of run)".into(),
         EventKind::Stopping { signal } => format!("stopping (signal {signal})"),
     }

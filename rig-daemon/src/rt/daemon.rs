@@ -37,6 +37,8 @@ pub mod exit {
     pub const OVERRUN_STOP: i32 = 3;
     /// Real-time setup was refused and `rt.on_refused = "fail"`.
     pub const RT_REFUSED: i32 = 4;
+    /// The HAL kept failing: `hal.stop_after_consecutive_errors` cycles in a row.
+    pub const HAL_STOP: i32 = 5;
 }
 
 /// What `rig run` was asked to do.
@@ -108,6 +110,7 @@ pub fn run(opts: &RunOptions) -> anyhow::Result<Outcome> {
     let mut loop_cfg = LoopConfig {
         max_deadlines,
         overrun: cfg.overrun.clone(),
+        hal_stop_after: cfg.hal.stop_after_consecutive_errors,
         fail_safe_a: cfg.cycle.limits.fail_safe_a,
         realtime: false,
     };
@@ -198,6 +201,7 @@ pub fn run(opts: &RunOptions) -> anyhow::Result<Outcome> {
     let process_cpu_s = os::process_cpu_ns() as f64 * 1e-9;
     let exit_code = match report.stopped_by {
         StopReason::OverrunPolicy => exit::OVERRUN_STOP,
+        StopReason::HalErrors => exit::HAL_STOP,
         _ => exit::OK,
     };
     let summary = Summary::new(

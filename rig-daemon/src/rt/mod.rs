@@ -74,6 +74,8 @@ pub struct LoopConfig {
     pub max_deadlines: Option<u64>,
     /// The overrun policy.
     pub overrun: OverrunConfig,
+    /// Stop after this many consecutive cycles with a HAL error (0 = never).
+    pub hal_stop_after: u64,
     /// The fail-safe current written last, A.
     pub fail_safe_a: f64,
     /// Whether the thread runs with SCHED_FIFO (for the Started event).
@@ -89,6 +91,8 @@ pub enum StopReason {
     Duration,
     /// The overrun policy's `stop_after_total`.
     OverrunPolicy,
+    /// The HAL error policy (`hal.stop_after_consecutive_errors`).
+    HalErrors,
 }
 
 impl StopReason {
@@ -98,6 +102,7 @@ impl StopReason {
             StopReason::Signal(s) => format!("signal {s}"),
             StopReason::Duration => "duration".into(),
             StopReason::OverrunPolicy => "overrun policy".into(),
+            StopReason::HalErrors => "hal error policy".into(),
         }
     }
 }
@@ -143,6 +148,10 @@ pub struct EventCounts {
     pub law_changed: u64,
     /// `Stopping`.
     pub stopping: u64,
+    /// Injected fault starts and ends (sim fault schedule).
+    pub faults: u64,
+    /// HAL error policy stops.
+    pub hal_stop: u64,
 }
 
 impl EventCounts {
@@ -158,6 +167,8 @@ impl EventCounts {
             EventKind::LogDrops { .. } => &mut self.log_drops,
             EventKind::LawChanged(_) => &mut self.law_changed,
             EventKind::Stopping { .. } => &mut self.stopping,
+            EventKind::Fault { .. } => &mut self.faults,
+            EventKind::HalErrorStop { .. } => &mut self.hal_stop,
         };
         *slot += 1;
     }
@@ -313,6 +324,8 @@ pub fn run_loop(
     out.event(0, 0, EventKind::Started { realtime: cfg.realtime });
     let mut k: u64 = 0;
     let mut t_ns: u64 = 0;
+    let mut hal_failing: u64 = 0;
+    let mut write_failed = false;
     let stopped_by = loop {
         let sig = shared.stop.load(Ordering::Relaxed);
         if sig != 0 {
@@ -326,6 +339,7 @@ pub fn run_loop(
         let woke = clock::now_ns();
 
         // The lockstep runner's order: read, step, write.
+        let errors_before = rep.hal_errors;
         let sample = match backend.read() {
             Ok(s) => {
                 t_ns = s.t_ns;
@@ -337,6 +351,9 @@ pub fn run_loop(
                 None
             }
         };
+        while let Some(ev) = backend.take_fault_event() {
+            out.event(k, t_ns, ev);
+        }
         // Experiment steps due at this cycle: switched after the read (the sample closes the old
         // step) and before the law decides (the cycle is the new step's first).
         if let Some(s) = schedule.as_deref_mut() {
@@ -352,12 +369,16 @@ pub fn run_loop(
             }
         }
         let truth = backend.truth_states(t_ns);
-        let external = policy.fail_safe().then_some(FailCause::Overrun);
+        // A failed write may have left the amplifier on any command: fail-safe until a write succeeds.
+        let external = policy.fail_safe().then_some(FailCause::Overrun).or(write_failed.then_some(FailCause::HalError));
         let o = cycle.step(sample.as_ref(), truth.as_ref(), external);
+        write_failed = false;
         if let Err(e) = backend.write(&Command { current: o.current_a, shaker: None }) {
             rep.hal_errors += 1;
+            write_failed = true;
             out.event(k, t_ns, EventKind::Hal(e));
         }
+        hal_failing = if rep.hal_errors > errors_before { hal_failing + 1 } else { 0 };
         let end = clock::now_ns();
 
         if let Some(ev) = o.event {
@@ -446,6 +467,10 @@ pub fn run_loop(
             out.event(k, t_ns, EventKind::OverrunStop { total: policy.counted() });
             shared.state.store(state::STOPPED_BY_POLICY, Ordering::Relaxed);
             break StopReason::OverrunPolicy;
+        }
+        if cfg.hal_stop_after > 0 && hal_failing >= cfg.hal_stop_after {
+            out.event(k, t_ns, EventKind::HalErrorStop { consecutive: hal_failing });
+            break StopReason::HalErrors;
         }
     };
 

@@ -1,0 +1,225 @@
+//! Frames in, a [`Sample`] out: the decode half of the backend without the socket, so the whole path
+//! (id lookup, DLC check, counter, scaling, staleness, range) is tested on hosts without AF_CAN.
+
+use super::layout::CanLayout;
+use super::stale::{signal_status, MessageState};
+use crate::{Sample, Signal, SignalStatus};
+
+/// Latency statistics, ns (fixed size: updated on the RT thread).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LatencyStats {
+    /// Samples.
+    pub count: u64,
+    /// Smallest, ns.
+    pub min_ns: u64,
+    /// Largest, ns.
+    pub max_ns: u64,
+    /// Sum, ns (for the mean).
+    pub sum_ns: u64,
+}
+
+impl LatencyStats {
+    /// Add one sample.
+    pub fn record(&mut self, ns: u64) {
+        self.min_ns = if self.count == 0 { ns } else { self.min_ns.min(ns) };
+        self.max_ns = self.max_ns.max(ns);
+        self.sum_ns = self.sum_ns.saturating_add(ns);
+        self.count += 1;
+    }
+
+    /// Mean, ns (0 without samples).
+    pub fn mean_ns(&self) -> f64 {
+        if self.count == 0 {
+            0.0
+        } else {
+            self.sum_ns as f64 / self.count as f64
+        }
+    }
+}
+
+/// Up to this many distinct identifiers that no mapped message uses are remembered (for can-check).
+pub const UNKNOWN_IDS: usize = 32;
+
+/// The receive state of every mapped message.
+#[derive(Debug, Clone)]
+pub struct Receiver {
+    layout: CanLayout,
+    states: Vec<MessageState>,
+    /// When the last SYNC went out, ns (CLOCK_REALTIME); the first mapped frame after it gives a latency.
+    sync_tx_ns: Option<u64>,
+    latency: LatencyStats,
+    /// (id with bit 31 set for extended ids, frames) of frames no mapped message has.
+    unknown: [(u32, u64); UNKNOWN_IDS],
+    unknown_len: usize,
+}
+
+impl Receiver {
+    /// A receiver for `layout`, with nothing received.
+    pub fn new(layout: CanLayout) -> Receiver {
+        let states = vec![MessageState::default(); layout.rx.len()];
+        Receiver {
+            layout,
+            states,
+            sync_tx_ns: None,
+            latency: LatencyStats::default(),
+            unknown: [(0, 0); UNKNOWN_IDS],
+            unknown_len: 0,
+        }
+    }
+
+    /// The layout.
+    pub fn layout(&self) -> &CanLayout {
+        &self.layout
+    }
+
+    /// Per mapped message (same order as `layout().rx`), what was received.
+    pub fn states(&self) -> &[MessageState] {
+        &self.states
+    }
+
+    /// SYNC to first mapped response, ns.
+    pub fn latency(&self) -> &LatencyStats {
+        &self.latency
+    }
+
+    /// Identifiers seen that no mapped message has: (id, extended, frames).
+    pub fn unknown_ids(&self) -> impl Iterator<Item = (u32, bool, u64)> + '_ {
+        self.unknown[..self.unknown_len].iter().map(|&(id, n)| (id & 0x1FFF_FFFF, id >> 31 == 1, n))
+    }
+
+    /// A SYNC went out at `t_ns` (CLOCK_REALTIME).
+    pub fn sync_sent(&mut self, t_ns: u64) {
+        self.sync_tx_ns = Some(t_ns);
+    }
+
+    /// Take in one data frame received at `rx_ns` (CLOCK_REALTIME). Frames of unmapped ids are counted;
+    /// frames shorter than the DBC's DLC are counted and dropped.
+    pub fn on_frame(&mut self, id: u32, extended: bool, data: &[u8], rx_ns: u64) {
+        let Some(i) = self.layout.rx.iter().position(|m| m.id == id && m.extended == extended) else {
+            self.count_unknown(id, extended);
+            return;
+        };
+        let m = &self.layout.rx[i];
+        let st = &mut self.states[i];
+        if data.len() < m.dlc as usize {
+            st.bad_dlc += 1;
+            return;
+        }
+        let mut buf = [0u8; 8];
+        let n = data.len().min(8);
+        buf[..n].copy_from_slice(&data[..n]);
+        let counter = m.counter.as_ref().map(|c| c.codec.raw(&buf));
+        let bits = m.counter.as_ref().map_or(0, |c| c.codec.size());
+        st.accept(buf, rx_ns, counter, bits);
+        if let Some(t) = self.sync_tx_ns.take() {
+            self.latency.record(rx_ns.saturating_sub(t));
+        }
+    }
+
+    fn count_unknown(&mut self, id: u32, extended: bool) {
+        let key = id | (u32::from(extended) << 31);
+        if let Some(e) = self.unknown[..self.unknown_len].iter_mut().find(|e| e.0 == key) {
+            e.1 += 1;
+        } else if self.unknown_len < UNKNOWN_IDS {
+            self.unknown[self.unknown_len] = (key, 1);
+            self.unknown_len += 1;
+        }
+    }
+
+    /// The sample as of `now_ns` (CLOCK_REALTIME); `mono_minus_real_ns` converts receive times to the
+    /// monotonic clock of [`Sample::t_ns`], which is the receive time of the newest frame carrying
+    /// x_rel (`now` on the monotonic clock if none came). Marks every message as read.
+    pub fn sample(&mut self, now_ns: u64, mono_minus_real_ns: i64) -> Sample {
+        let mut sig = [Signal::missing(); 4];
+        let mut t_real = None;
+        for (i, slot) in self.layout.slots.iter().enumerate() {
+            let Some((mi, ti, limit)) = *slot else { continue };
+            let st = &self.states[mi];
+            let c = &self.layout.rx[mi].targets[ti].1;
+            let status = signal_status(now_ns, st.rx_ns, limit, st.counter_moved());
+            if st.rx_ns.is_none() {
+                continue;
+            }
+            let raw = c.codec.raw(&st.data);
+            let value = c.raw_to_si(raw);
+            let out = c.limits.is_some_and(|(lo, hi)| !(lo..=hi).contains(&value)) || c.codec.at_rail(raw);
+            let status = if status == SignalStatus::Fresh && out { SignalStatus::OutOfRange } else { status };
+            sig[i] = Signal { value, status };
+            if i == 2 {
+                t_real = st.rx_ns;
+            }
+        }
+        for st in &mut self.states {
+            st.mark_read();
+        }
+        let t = t_real.unwrap_or(now_ns) as i64 + mono_minus_real_ns;
+        Sample { t_ns: t.max(0) as u64, a_base: sig[0], a_mass: sig[1], x_rel: sig[2], force: sig[3] }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::can::config::CanConfig;
+    use crate::can::layout::{parse_dbc, CanLayout};
+
+    fn receiver() -> Receiver {
+        let dbc = parse_dbc(crate::can::layout::tests_dbc(), "t.dbc").unwrap();
+        Receiver::new(CanLayout::new(&CanConfig::default(), &dbc).unwrap())
+    }
+
+    /// The reference node's frame: BaseAccel, MassAccel (Intel, signed, 0.005 m/s^2), RelDisp (Motorola,
+    /// signed, 1e-7 m), Counter.
+    fn frame(r: &Receiver, a_base: f64, a_mass: f64, x_rel: f64, counter: i64) -> [u8; 8] {
+        let m = &r.layout().rx[0];
+        let mut d = [0u8; 8];
+        for (i, s) in &m.targets {
+            s.encode_si([a_base, a_mass, x_rel][*i], &mut d);
+        }
+        m.counter.as_ref().unwrap().codec.put_raw(counter, &mut d);
+        d
+    }
+
+    #[test]
+    fn decodes_the_reference_frame_to_its_resolution() {
+        let mut r = receiver();
+        let d = frame(&r, 2.71234, -9.80665, -0.0123456789, 7);
+        r.sync_sent(1_000);
+        r.on_frame(385, false, &d, 1_250);
+        let s = r.sample(1_300, 5_000);
+        assert!((s.a_base.value - 2.71234).abs() <= 0.0025 + 1e-12, "{s:?}");
+        assert!((s.a_mass.value - -9.80665).abs() <= 0.0025 + 1e-12, "{s:?}");
+        assert!((s.x_rel.value - -0.0123456789).abs() <= 0.5e-7 + 1e-15, "{s:?}");
+        assert!(s.core_usable());
+        assert_eq!(s.force.status, SignalStatus::Missing);
+        assert_eq!(s.t_ns, 6_250, "x_rel's receive time on the monotonic clock");
+        assert_eq!(r.latency().count, 1);
+        assert_eq!(r.latency().max_ns, 250);
+    }
+
+    #[test]
+    fn staleness_counter_dlc_range_and_unknown_ids() {
+        let mut r = receiver();
+        assert_eq!(r.sample(0, 0).x_rel.status, SignalStatus::Missing);
+        r.on_frame(385, false, &frame(&r, 0.0, 0.0, 0.0, 1), 1_000_000);
+        assert!(r.sample(1_100_000, 0).core_usable());
+        // Read again with no new frame: the counter did not move.
+        assert_eq!(r.sample(1_200_000, 0).a_base.status, SignalStatus::Stale);
+        // A new frame, read too late: older than 1.5 periods (750 us).
+        r.on_frame(385, false, &frame(&r, 0.0, 0.0, 0.0, 2), 2_000_000);
+        assert_eq!(r.sample(2_750_001, 0).a_mass.status, SignalStatus::Stale);
+        // A short frame is dropped and counted.
+        r.on_frame(385, false, &[0u8; 4], 3_000_000);
+        assert_eq!(r.states()[0].bad_dlc, 1);
+        // Rail values are out of range.
+        r.on_frame(385, false, &frame(&r, 1e6, 0.0, 0.0, 3), 4_000_000);
+        let s = r.sample(4_000_001, 0);
+        assert_eq!(s.a_base.status, SignalStatus::OutOfRange);
+        assert_eq!(s.a_mass.status, SignalStatus::Fresh);
+        r.on_frame(0x123, false, &[1, 2], 5);
+        r.on_frame(0x123, false, &[1, 2], 6);
+        r.on_frame(0x123, true, &[1, 2], 7);
+        let u: Vec<_> = r.unknown_ids().collect();
+        assert_eq!(u, vec![(0x123, false, 2), (0x123, true, 1)]);
+    }
+}

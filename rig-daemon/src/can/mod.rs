@@ -1,0 +1,133 @@
+//! The SocketCAN backend as the daemon uses it (`[backend] kind = "can"`, `[can]`, docs/can.md), and
+//! the two CAN tools: `rig sim-node` (the simulated bed as a CAN node, [`node`]) and `rig can-check`
+//! (commissioning, [`check`]).
+//!
+//! [`CanBackend`] wraps [`hal::can::CanRig`] with the shaker drive: the excitation (`[sim.excitation]`,
+//! or an experiment step's) is generated on the daemon's clock and sent in the command frame through
+//! [`hal::Command::shaker`], so a real shaker controller and the simulated node see the same setpoint.
+
+pub mod check;
+pub mod node;
+
+use hal::can::{CanConfigError, CanRig};
+use hal::{Command, HalError, Rig, Sample};
+use sim_hal::{Excitation, PreparedExcitation, SimConfig, SimError, SimRig};
+
+use crate::config::{ConfigError, DaemonConfig};
+
+/// The `[sim]` table with the CAN control period: what `rig sim-node` simulates and what the shaker
+/// drive's excitation is validated against.
+pub fn node_sim_config(cfg: &DaemonConfig) -> SimConfig {
+    let mut s = cfg.sim.clone();
+    s.period_ns = cfg.can.period_ns;
+    s
+}
+
+/// A [`CanConfigError`] as the daemon's [`ConfigError`] (same field path, value and fix).
+pub fn config_error(e: CanConfigError) -> ConfigError {
+    match e {
+        CanConfigError::Mapping { field, value, reason } => ConfigError::Field { field, value, allowed: reason },
+        other => {
+            let text = other.to_string();
+            let (field, rest) = text.split_once(" = ").unwrap_or(("can.dbc", text.as_str()));
+            let (value, allowed) = rest.split_once(": ").unwrap_or((rest, ""));
+            ConfigError::Field { field: field.into(), value: value.into(), allowed: allowed.into() }
+        }
+    }
+}
+
+fn sim_error(e: SimError) -> ConfigError {
+    match e {
+        SimError::Param { param, value, allowed } => {
+            let field = if param == "period_ns" { "can.period_ns".to_string() } else { format!("sim.{param}") };
+            ConfigError::Field { field, value, allowed }
+        }
+    }
+}
+
+/// The SocketCAN rig plus the shaker drive it generates.
+pub struct CanBackend {
+    rig: CanRig,
+    /// Validates and prepares excitations for the CAN period (never advanced).
+    exc_rig: SimRig,
+    /// The running excitation, when the command frame has a shaker signal.
+    drive: Option<PreparedExcitation>,
+    /// Monotonic time the running excitation started, ns (0: at the next write).
+    exc_t0_ns: u64,
+    last: Command,
+}
+
+impl CanBackend {
+    /// Compile the DBC and the mapping of `cfg` (no socket is opened).
+    pub fn new(cfg: &DaemonConfig) -> Result<CanBackend, ConfigError> {
+        let rig = CanRig::new(&cfg.can).map_err(config_error)?;
+        let exc_rig = SimRig::new(&node_sim_config(cfg)).map_err(sim_error)?;
+        let drive = match rig.receiver().layout().tx.shaker {
+            Some(_) => Some(exc_rig.prepare_excitation(cfg.sim.excitation.clone()).map_err(sim_error)?),
+            None => None,
+        };
+        Ok(CanBackend { rig, exc_rig, drive, exc_t0_ns: 0, last: Command::default() })
+    }
+
+    /// Open the socket.
+    pub fn open(&mut self) -> Result<(), HalError> {
+        self.rig.open()
+    }
+
+    /// The CAN rig.
+    pub fn rig(&self) -> &CanRig {
+        &self.rig
+    }
+
+    /// The last command written, with the shaker drive that went out.
+    pub fn last(&self) -> Command {
+        self.last
+    }
+
+    /// One line for `rig check-config`.
+    pub fn describe(cfg: &DaemonConfig) -> String {
+        let c = &cfg.can;
+        let sync = if c.sync { format!("SYNC {:#x} each cycle", c.sync_id) } else { "no SYNC".into() };
+        format!("can backend ({}, DBC {}, {sync})", c.interface, c.dbc.display())
+    }
+
+    /// Prepare excitation `e` for the shaker drive.
+    pub fn prepare_excitation(&self, e: &Excitation) -> Result<PreparedExcitation, SimError> {
+        self.exc_rig.prepare_excitation(e.clone())
+    }
+
+    /// Switch the shaker drive to `p` now (its clock starts at the next write).
+    pub fn switch_excitation(&mut self, p: &mut PreparedExcitation) {
+        if let Some(d) = self.drive.as_mut() {
+            std::mem::swap(d, p);
+            self.exc_t0_ns = 0;
+        }
+    }
+}
+
+impl Rig for CanBackend {
+    #[inline]
+    fn read(&mut self) -> Result<Sample, HalError> {
+        self.rig.read()
+    }
+
+    #[inline]
+    fn write(&mut self, cmd: &Command) -> Result<(), HalError> {
+        let mut cmd = *cmd;
+        if cmd.shaker.is_none() {
+            if let Some(d) = &self.drive {
+                let now = hal::can::rig::monotonic_ns();
+                if self.exc_t0_ns == 0 {
+                    self.exc_t0_ns = now;
+                }
+                cmd.shaker = Some(d.excitation().motion((now - self.exc_t0_ns) as f64 * 1e-9).y);
+            }
+        }
+        self.last = cmd;
+        self.rig.write(&cmd)
+    }
+
+    fn period_ns(&self) -> u64 {
+        self.rig.period_ns()
+    }
+}

@@ -1,0 +1,535 @@
+//! Boot Debian's own kernel in QEMU (TCG) with a small initramfs, load kernel modules, run a shell
+//! script and return the serial output: a way to test against kernel drivers this machine's kernel
+//! lacks (comedi, SocketCAN). The recipe is docs/shared design.md's "Reaching a real kernel in tests".
+//!
+//! ```no_run
+//! use rig_tests::qemu::QemuGuest;
+//! let out = match QemuGuest::new().modules(&["comedi_test"]).script("ls /dev/comedi0").run_or_skip(60) {
+//!     Some(out) => out,
+//!     None => return, // printed one SKIP line
+//! };
+//! out.assert_passed();
+//! ```
+//!
+//! - The kernel package (`apt-cache depends linux-image-amd64`) is downloaded once with `apt-get
+//!   download` and unpacked into the cache (`$RIG_QEMU_CACHE`, else `~/.cache/rig-qemu`): vmlinux
+//!   (taken out of vmlinuz, so the guest skips the decompressor) and the modules tree.
+//! - [`QemuGuest::modules`] names modules by file name without `.ko`; their `depends=` (modinfo) are
+//!   loaded first, each module once, with busybox insmod.
+//! - [`QemuGuest::binary`] copies a host binary into `/bin` with the shared libraries `ldd` names (at
+//!   their host paths), stripped of debug info: glibc test binaries run as they are.
+//! - The script runs under busybox sh with /proc, /sys, /dev (devtmpfs) and /tmp mounted; its exit
+//!   status decides [`GuestOutput::passed`], printed as the `RIG-QEMU-RESULT:` line.
+//! - Where QEMU cannot be had (no qemu-system-x86_64 and not root with apt-get to install it, no
+//!   network for the kernel), [`QemuGuest::run`] returns [`Unavailable`], which a test reports as one
+//!   SKIP line. Timing inside a TCG guest means nothing: test function, not latency.
+
+use std::collections::BTreeSet;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// The line the guest prints with the script's verdict.
+pub const RESULT_PREFIX: &str = "RIG-QEMU-RESULT:";
+
+/// Why the guest could not be run (the test should skip, saying this).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Unavailable(pub String);
+
+impl std::fmt::Display for Unavailable {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+/// What the guest printed.
+#[derive(Debug, Clone)]
+pub struct GuestOutput {
+    /// Everything on the serial console, CRs removed.
+    pub serial: String,
+    /// True when the script exited 0 and the guest printed the PASS line.
+    pub passed: bool,
+    /// The `RIG-QEMU-RESULT:` line, or a note that there was none (crash, timeout).
+    pub result_line: String,
+    /// Wall time from starting QEMU to its exit.
+    pub elapsed: Duration,
+    /// True when the guest was killed at the timeout.
+    pub timed_out: bool,
+}
+
+impl GuestOutput {
+    /// Panic with the whole serial log unless the guest passed.
+    pub fn assert_passed(&self) {
+        assert!(
+            self.passed,
+            "guest check failed: {}\n---- serial output ----\n{}\n---- end ----",
+            self.result_line, self.serial
+        );
+    }
+
+    /// The text between a line `BEGIN <name>` and a line `END <name>` the script printed.
+    pub fn section(&self, name: &str) -> Option<String> {
+        let begin = format!("BEGIN {name}\n");
+        let end = format!("\nEND {name}");
+        let from = self.serial.find(&begin)? + begin.len();
+        let len = self.serial[from..].find(&end)?;
+        Some(self.serial[from..from + len].to_string())
+    }
+}
+
+/// A guest to boot: modules, files, a script. See the module docs.
+#[derive(Debug, Clone)]
+pub struct QemuGuest {
+    modules: Vec<String>,
+    files: Vec<(PathBuf, String)>,
+    binaries: Vec<PathBuf>,
+    script: String,
+    memory_mb: u32,
+}
+
+impl Default for QemuGuest {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl QemuGuest {
+    /// An empty guest (256 MB, no modules, the script `true`).
+    pub fn new() -> QemuGuest {
+        QemuGuest {
+            modules: Vec::new(),
+            files: Vec::new(),
+            binaries: Vec::new(),
+            script: "true".into(),
+            memory_mb: 256,
+        }
+    }
+
+    /// Load these modules (file names without `.ko`, e.g. `comedi_test`, `vcan`), dependencies first.
+    pub fn modules(mut self, names: &[&str]) -> QemuGuest {
+        self.modules.extend(names.iter().map(|s| s.to_string()));
+        self
+    }
+
+    /// Copy a host binary (and the shared libraries it needs) to `/bin/<file name>`.
+    pub fn binary(mut self, path: impl Into<PathBuf>) -> QemuGuest {
+        self.binaries.push(path.into());
+        self
+    }
+
+    /// Copy a host file to `guest_path` (absolute).
+    pub fn file(mut self, host: impl Into<PathBuf>, guest_path: &str) -> QemuGuest {
+        self.files.push((host.into(), guest_path.to_string()));
+        self
+    }
+
+    /// The shell script to run (busybox sh); its exit status is the verdict.
+    pub fn script(mut self, sh: &str) -> QemuGuest {
+        self.script = sh.to_string();
+        self
+    }
+
+    /// Guest memory, MB.
+    pub fn memory_mb(mut self, mb: u32) -> QemuGuest {
+        self.memory_mb = mb;
+        self
+    }
+
+    /// Boot, run, power off. `Err` only when QEMU or the kernel cannot be had; a failing script is an
+    /// `Ok` output with `passed == false`. Panics on harness errors (a broken host setup should fail).
+    pub fn run(&self, timeout: Duration) -> Result<GuestOutput, Unavailable> {
+        let qemu = ensure_tools()?;
+        let kernel = Kernel::get()?;
+        let dir = tempdir("rig-qemu");
+        let initrd = dir.join("initramfs.cpio");
+        self.build_initramfs(&kernel, &dir.join("root"), &initrd);
+        let out = boot(&qemu, &kernel.vmlinux, &initrd, self.memory_mb, timeout);
+        let _ = std::fs::remove_dir_all(&dir);
+        Ok(out)
+    }
+
+    /// Whether a guest can be run here (tools present or installable, kernel cached or downloadable),
+    /// without booting one.
+    pub fn available() -> Result<(), Unavailable> {
+        ensure_tools()?;
+        Kernel::get().map(drop)
+    }
+
+    /// [`QemuGuest::run`], printing one `SKIP` line and returning `None` when QEMU cannot be had.
+    pub fn run_or_skip(&self, timeout_s: u64) -> Option<GuestOutput> {
+        match self.run(Duration::from_secs(timeout_s)) {
+            Ok(o) => Some(o),
+            Err(e) => {
+                println!("SKIP: QEMU guest test not run: {e}");
+                None
+            }
+        }
+    }
+
+    fn build_initramfs(&self, kernel: &Kernel, root: &Path, out: &Path) {
+        for d in ["bin", "sbin", "proc", "sys", "dev", "tmp", "lib/modules", "etc"] {
+            std::fs::create_dir_all(root.join(d)).expect("creating the initramfs tree");
+        }
+        let busybox = which("busybox").expect("busybox was checked");
+        copy(&busybox, &root.join("bin/busybox"));
+        let order = kernel.load_order(&self.modules);
+        for (name, path) in &order {
+            copy(path, &root.join(format!("lib/modules/{name}.ko")));
+        }
+        let mut libs = BTreeSet::new();
+        for b in &self.binaries {
+            let name = b.file_name().expect("binary path has a file name").to_string_lossy().into_owned();
+            let dest = root.join("bin").join(&name);
+            copy(b, &dest);
+            // Debug info would make the initramfs (and guest memory) huge.
+            let _ = Command::new("strip").arg("--strip-debug").arg(&dest).status();
+            libs.extend(shared_libs(b));
+        }
+        for lib in libs {
+            let dest = root.join(lib.strip_prefix("/").unwrap_or(&lib));
+            copy(&lib, &dest);
+        }
+        for (host, guest) in &self.files {
+            copy(host, &root.join(guest.trim_start_matches('/')));
+        }
+        let modules: Vec<&str> = order.iter().map(|(n, _)| n.as_str()).collect();
+        let init = format!(
+            r#"#!/bin/busybox sh
+/bin/busybox --install -s /bin
+export PATH=/bin:/sbin HOME=/tmp
+mount -t proc proc /proc
+mount -t sysfs sys /sys
+mount -t devtmpfs dev /dev
+mount -t tmpfs tmp /tmp
+for m in {modules}; do
+    insmod /lib/modules/$m.ko || echo "RIG-QEMU: insmod $m failed"
+done
+echo RIG-QEMU-BEGIN
+cd /tmp
+sh /test.sh
+rc=$?
+echo RIG-QEMU-END
+if [ $rc = 0 ]; then echo "{RESULT_PREFIX} PASS"; else echo "{RESULT_PREFIX} FAIL (script exit status $rc)"; fi
+poweroff -f
+"#,
+            modules = modules.join(" ")
+        );
+        write_exec(&root.join("init"), &init);
+        write_exec(&root.join("test.sh"), &self.script);
+        // newc cpio, uncompressed: the kernel unpacks it directly and nothing is spent on gzip.
+        let file = std::fs::File::create(out).expect("creating the initramfs");
+        let mut cpio = Command::new("sh")
+            .arg("-c")
+            .arg("find . | cpio -o -H newc --quiet")
+            .current_dir(root)
+            .stdout(file)
+            .spawn()
+            .expect("running cpio");
+        assert!(cpio.wait().expect("cpio").success(), "cpio failed building {}", out.display());
+    }
+}
+
+fn boot(qemu: &Path, vmlinux: &Path, initrd: &Path, memory_mb: u32, timeout: Duration) -> GuestOutput {
+    let started = Instant::now();
+    let mut child = Command::new(qemu)
+        .args(["-accel", "tcg", "-smp", "1", "-m"])
+        .arg(format!("{memory_mb}M"))
+        .args(["-display", "none", "-monitor", "none", "-serial", "stdio", "-no-reboot", "-net", "none"])
+        .arg("-kernel")
+        .arg(vmlinux)
+        .arg("-initrd")
+        .arg(initrd)
+        .args(["-append", "console=ttyS0 panic=-1 quiet rdinit=/init"])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("starting qemu-system-x86_64");
+    let mut stdout = child.stdout.take().expect("piped stdout");
+    let reader = std::thread::spawn(move || {
+        let mut buf = Vec::new();
+        let _ = stdout.read_to_end(&mut buf);
+        buf
+    });
+    let mut timed_out = false;
+    loop {
+        if child.try_wait().expect("waiting for qemu").is_some() {
+            break;
+        }
+        if started.elapsed() > timeout {
+            timed_out = true;
+            let _ = child.kill();
+            let _ = child.wait();
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let mut stderr = String::new();
+    if let Some(mut e) = child.stderr.take() {
+        let _ = e.read_to_string(&mut stderr);
+    }
+    let serial = String::from_utf8_lossy(&reader.join().unwrap_or_default()).replace('\r', "");
+    let result = serial.lines().rev().find(|l| l.starts_with(RESULT_PREFIX)).map(str::to_string);
+    let passed = !timed_out && result.as_deref() == Some(&format!("{RESULT_PREFIX} PASS"));
+    let result_line = match result {
+        Some(r) => r,
+        None if timed_out => format!("no result line: the guest was killed after {timeout:?}"),
+        None => format!("no result line: the guest stopped early (qemu stderr: {})", stderr.trim()),
+    };
+    GuestOutput { serial, passed, result_line, elapsed: started.elapsed(), timed_out }
+}
+
+/// The Debian kernel, unpacked in the cache.
+struct Kernel {
+    vmlinux: PathBuf,
+    modules: PathBuf,
+}
+
+impl Kernel {
+    fn cache_dir() -> PathBuf {
+        if let Some(d) = std::env::var_os("RIG_QEMU_CACHE") {
+            return PathBuf::from(d);
+        }
+        match std::env::var_os("HOME") {
+            Some(h) => PathBuf::from(h).join(".cache/rig-qemu"),
+            None => PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../target/rig-qemu"),
+        }
+    }
+
+    /// The cached kernel, downloaded and unpacked the first time.
+    fn get() -> Result<Kernel, Unavailable> {
+        let pkg = kernel_package()?;
+        let dir = Self::cache_dir().join(&pkg);
+        let k = Kernel { vmlinux: dir.join("vmlinux"), modules: dir.join("modules") };
+        if k.vmlinux.is_file() && k.modules.is_dir() {
+            return Ok(k);
+        }
+        // One download at a time (tests run in parallel, in several processes).
+        std::fs::create_dir_all(&dir).expect("creating the kernel cache");
+        let lock = std::fs::File::create(dir.join(".lock")).expect("creating the cache lock");
+        // SAFETY: flock on an open file descriptor; released when `lock` is dropped.
+        unsafe { libc::flock(std::os::fd::AsRawFd::as_raw_fd(&lock), libc::LOCK_EX) };
+        if k.vmlinux.is_file() && k.modules.is_dir() {
+            return Ok(k);
+        }
+        let work = tempdir("rig-qemu-kernel");
+        let dl = Command::new("apt-get").args(["download", "-qq", &pkg]).current_dir(&work).output();
+        let deb = std::fs::read_dir(&work).ok().and_then(|mut r| {
+            r.find_map(|e| e.ok().map(|e| e.path()).filter(|p| p.extension().is_some_and(|x| x == "deb")))
+        });
+        let Some(deb) = deb else {
+            let why =
+                dl.map(|o| String::from_utf8_lossy(&o.stderr).trim().to_string()).unwrap_or_else(|e| e.to_string());
+            let _ = std::fs::remove_dir_all(&work);
+            return Err(Unavailable(format!("`apt-get download {pkg}` failed (no network or apt?): {why}")));
+        };
+        let root = work.join("root");
+        run(Command::new("dpkg-deb").arg("-x").arg(&deb).arg(&root), "dpkg-deb -x");
+        let vmlinuz = std::fs::read_dir(root.join("boot"))
+            .expect("the kernel package has /boot")
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .find(|p| p.file_name().is_some_and(|n| n.to_string_lossy().starts_with("vmlinuz")))
+            .expect("the kernel package has a vmlinuz");
+        std::fs::create_dir_all(&dir).expect("creating the kernel cache");
+        let tmp_vmlinux = dir.join("vmlinux.tmp");
+        if !extract_vmlinux(&vmlinuz, &tmp_vmlinux) {
+            // Booting the compressed image works too, only slower.
+            copy(&vmlinuz, &tmp_vmlinux);
+        }
+        let lib = std::fs::read_dir(root.join("lib/modules"))
+            .expect("the kernel package has /lib/modules")
+            .find_map(|e| e.ok().map(|e| e.path()))
+            .expect("one kernel version in /lib/modules");
+        let _ = std::fs::remove_dir_all(&k.modules);
+        std::fs::rename(lib.join("kernel"), &k.modules)
+            .or_else(|_| run_ok(Command::new("cp").arg("-a").arg(lib.join("kernel")).arg(&k.modules)))
+            .expect("moving the modules into the cache");
+        std::fs::rename(&tmp_vmlinux, &k.vmlinux).expect("placing vmlinux in the cache");
+        let _ = std::fs::remove_dir_all(&work);
+        Ok(k)
+    }
+
+    /// `names` and their dependencies, dependencies first, each once: (name, path of the .ko).
+    fn load_order(&self, names: &[String]) -> Vec<(String, PathBuf)> {
+        let mut index = std::collections::HashMap::new();
+        walk(&self.modules, &mut |p| {
+            if let Some(n) = p.file_name().and_then(|n| n.to_str()).and_then(|n| n.strip_suffix(".ko")) {
+                index.insert(n.replace('-', "_"), p.to_path_buf());
+            }
+        });
+        let mut order: Vec<(String, PathBuf)> = Vec::new();
+        fn visit(
+            name: &str,
+            index: &std::collections::HashMap<String, PathBuf>,
+            order: &mut Vec<(String, PathBuf)>,
+            depth: usize,
+        ) {
+            let key = name.replace('-', "_");
+            if order.iter().any(|(n, _)| *n == key) {
+                return;
+            }
+            let path = index
+                .get(&key)
+                .unwrap_or_else(|| panic!("kernel module {name}.ko is not in the Debian kernel package"));
+            assert!(depth < 32, "module dependency loop at {name}");
+            for dep in module_depends(path) {
+                visit(&dep, index, order, depth + 1);
+            }
+            order.push((key, path.clone()));
+        }
+        for n in names {
+            visit(n, &index, &mut order, 0);
+        }
+        order
+    }
+}
+
+/// A module's `depends=` from its .modinfo section (read straight from the file: no modinfo needed).
+fn module_depends(ko: &Path) -> Vec<String> {
+    let bytes = std::fs::read(ko).unwrap_or_default();
+    let key = b"depends=";
+    let Some(at) = bytes.windows(key.len()).position(|w| w == key) else { return Vec::new() };
+    let rest = &bytes[at + key.len()..];
+    let end = rest.iter().position(|&b| b == 0).unwrap_or(0);
+    String::from_utf8_lossy(&rest[..end]).split(',').filter(|s| !s.is_empty()).map(str::to_string).collect()
+}
+
+fn walk(dir: &Path, f: &mut dyn FnMut(&Path)) {
+    let Ok(rd) = std::fs::read_dir(dir) else { return };
+    for e in rd.flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            walk(&p, f);
+        } else {
+            f(&p);
+        }
+    }
+}
+
+/// vmlinuz holds an xz stream after its setup code: unpack it so QEMU boots without the decompressor.
+fn extract_vmlinux(vmlinuz: &Path, out: &Path) -> bool {
+    let Ok(data) = std::fs::read(vmlinuz) else { return false };
+    let magic = [0xfd, b'7', b'z', b'X', b'Z', 0];
+    let Some(at) = data.windows(magic.len()).position(|w| w == magic) else { return false };
+    let Ok(file) = std::fs::File::create(out) else { return false };
+    let Ok(mut xz) = Command::new("xz").args(["-dcq", "--single-stream"]).stdin(Stdio::piped()).stdout(file).spawn()
+    else {
+        return false;
+    };
+    {
+        use std::io::Write;
+        let mut stdin = xz.stdin.take().expect("piped stdin");
+        let _ = stdin.write_all(&data[at..]);
+    }
+    // xz complains about the bytes after the stream; the output is what counts.
+    let _ = xz.wait();
+    std::fs::read(out).is_ok_and(|b| b.starts_with(b"\x7fELF"))
+}
+
+/// `apt-cache depends linux-image-amd64` names the current kernel package.
+fn kernel_package() -> Result<String, Unavailable> {
+    let out = Command::new("apt-cache")
+        .args(["depends", "linux-image-amd64"])
+        .output()
+        .map_err(|e| Unavailable(format!("apt-cache not found ({e}): the harness needs a Debian host")))?;
+    let text = String::from_utf8_lossy(&out.stdout);
+    text.lines()
+        .filter_map(|l| l.trim().strip_prefix("Depends:"))
+        .map(str::trim)
+        .find(|p| p.starts_with("linux-image-"))
+        .map(str::to_string)
+        .ok_or_else(|| Unavailable("apt-cache does not know linux-image-amd64 (run apt-get update)".into()))
+}
+
+/// qemu-system-x86_64, busybox and cpio; installed with apt-get when root and missing.
+fn ensure_tools() -> Result<PathBuf, Unavailable> {
+    let missing = || ["qemu-system-x86_64", "busybox", "cpio"].into_iter().filter(|t| which(t).is_none()).count();
+    if missing() > 0 {
+        // SAFETY: geteuid has no preconditions.
+        let root = unsafe { libc::geteuid() } == 0;
+        if root && which("apt-get").is_some() {
+            let _ = Command::new("apt-get")
+                .args([
+                    "install",
+                    "-y",
+                    "-qq",
+                    "--no-install-recommends",
+                    "qemu-system-x86",
+                    "busybox-static",
+                    "cpio",
+                    "kmod",
+                ])
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .status();
+        }
+        if missing() > 0 {
+            return Err(Unavailable(
+                "qemu-system-x86_64, busybox or cpio is missing and cannot be installed here (needs root and \
+                 apt-get: apt-get install --no-install-recommends qemu-system-x86 busybox-static cpio kmod)"
+                    .into(),
+            ));
+        }
+    }
+    Ok(which("qemu-system-x86_64").expect("checked"))
+}
+
+fn which(tool: &str) -> Option<PathBuf> {
+    let path = std::env::var_os("PATH")?;
+    std::env::split_paths(&path)
+        .chain([PathBuf::from("/usr/sbin"), PathBuf::from("/sbin")])
+        .map(|d| d.join(tool))
+        .find(|p| p.is_file())
+}
+
+/// The libraries `ldd` says `bin` loads (empty for a static binary).
+fn shared_libs(bin: &Path) -> Vec<PathBuf> {
+    let Ok(out) = Command::new("ldd").arg(bin).output() else { return Vec::new() };
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .filter_map(|l| {
+            let l = l.trim();
+            let path = match l.split_once("=>") {
+                Some((_, r)) => r.trim().split(' ').next()?,
+                None => l.split(' ').next()?,
+            };
+            path.starts_with('/').then(|| PathBuf::from(path))
+        })
+        .collect()
+}
+
+fn copy(from: &Path, to: &Path) {
+    if let Some(d) = to.parent() {
+        std::fs::create_dir_all(d).unwrap_or_else(|e| panic!("creating {}: {e}", d.display()));
+    }
+    std::fs::copy(from, to).unwrap_or_else(|e| panic!("copying {} to {}: {e}", from.display(), to.display()));
+}
+
+fn write_exec(path: &Path, text: &str) {
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::write(path, text).unwrap_or_else(|e| panic!("writing {}: {e}", path.display()));
+    std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o755)).expect("chmod");
+}
+
+fn run(cmd: &mut Command, what: &str) {
+    assert!(run_ok(cmd).is_ok(), "{what} failed");
+}
+
+fn run_ok(cmd: &mut Command) -> std::io::Result<()> {
+    let st = cmd.status()?;
+    if st.success() {
+        Ok(())
+    } else {
+        Err(std::io::Error::other(format!("exit status {st}")))
+    }
+}
+
+fn tempdir(prefix: &str) -> PathBuf {
+    use std::sync::atomic::{AtomicU32, Ordering};
+    static N: AtomicU32 = AtomicU32::new(0);
+    let d = std::env::temp_dir().join(format!("{prefix}-{}-{}", std::process::id(), N.fetch_add(1, Ordering::Relaxed)));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap_or_else(|e| panic!("creating {}: {e}", d.display()));
+    d
+}

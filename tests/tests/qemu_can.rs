@@ -1,0 +1,266 @@
+//! The daemon with the SocketCAN backend against `rig sim-node` on vcan0, closed loop over the real
+//! kernel CAN stack of a QEMU guest (Debian's kernel: can-dev, vcan, can, can-raw). The loop runs at
+//! 100 Hz (a config value: TCG timing means nothing) for 3 s of a sine excitation. The checks are on
+//! function, exactly:
+//! - every fresh sample the daemon logged is, bit for bit, the DBC decoding of a frame the node sent
+//!   (frames in order, at most as new as the SYNC that cycle answered), and within half a resolution
+//!   step of the value the node encoded;
+//! - every command the daemon logged arrived at the node, raw value equal to its DBC encoding, one
+//!   command frame before each SYNC;
+//! - the SYNC-to-answer latency the node measured is printed;
+//! - a stale core signal happens only after an overrun of the daemon, or when the daemon read sooner
+//!   after its SYNC than the node took to answer it.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use hal::can::{CanConfig, CanLayout};
+use hal::SignalStatus;
+use rig_daemon::log::read_states;
+use rig_tests::qemu::QemuGuest;
+
+const CONFIG: &str = r#"
+[backend]
+kind = "can"
+
+[can]
+interface = "vcan0"
+dbc = "config/can/rig-sensor-node.dbc"
+period_ns = 10000000
+sync = true
+stale_after_ns = 15000000
+counters = { SensorNode_Data = "Counter" }
+
+[can.signals]
+a_base = { message = "SensorNode_Data", signal = "BaseAccel" }
+a_mass = { message = "SensorNode_Data", signal = "MassAccel" }
+x_rel = { message = "SensorNode_Data", signal = "RelDisp" }
+
+[can.command]
+message = "Rig_Command"
+current = "DamperCurrent"
+shaker = "ShakerDrive"
+
+[sim.excitation]
+kind = "sine"
+amplitude_m = 0.002
+freq_hz = 8.0
+
+[rt]
+duration_s = 3
+cpu_dma_latency = false
+
+[log]
+dir = "/tmp/logs"
+"#;
+
+const SCRIPT: &str = r#"
+set -e
+ip link add dev vcan0 type vcan
+ip link set vcan0 up
+cd /work
+rig check-config c.toml
+rig sim-node --config c.toml --log /tmp/node.csv &
+NODE=$!
+n=0; while [ ! -s /tmp/node.csv ] && [ $n -lt 200 ]; do sleep 0.1; n=$((n+1)); done
+set +e
+rig run --config c.toml > /tmp/run.txt 2>&1
+rc=$?
+kill $NODE; wait $NODE
+cat /tmp/run.txt
+echo "BEGIN mcap"; base64 /tmp/logs/*.mcap; echo "END mcap"
+echo "BEGIN node"; cat /tmp/node.csv; echo "END node"
+exit $rc
+"#;
+
+fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("workspace root").to_path_buf()
+}
+
+/// The `rig` binary of this build (built by `cargo test --workspace` for rig-daemon's own tests).
+fn rig_binary() -> PathBuf {
+    let exe = std::env::current_exe().expect("test binary path");
+    let dir = exe.parent().and_then(Path::parent).expect("target/<profile>");
+    let rig = dir.join("rig");
+    assert!(rig.exists(), "{} is missing: build it first with `cargo build -p rig-daemon --bin rig`", rig.display());
+    rig
+}
+
+fn base64_decode(text: &str) -> Vec<u8> {
+    let val = |c: u8| match c {
+        b'A'..=b'Z' => Some(c - b'A'),
+        b'a'..=b'z' => Some(c - b'a' + 26),
+        b'0'..=b'9' => Some(c - b'0' + 52),
+        b'+' => Some(62),
+        b'/' => Some(63),
+        _ => None,
+    };
+    let (mut out, mut acc, mut bits) = (Vec::new(), 0u32, 0);
+    for v in text.bytes().filter_map(val) {
+        acc = (acc << 6) | u32::from(v);
+        bits += 6;
+        if bits >= 8 {
+            bits -= 8;
+            out.push((acc >> bits) as u8);
+        }
+    }
+    out
+}
+
+/// One answer of the node (a row of its --log CSV).
+#[derive(Debug)]
+struct NodeRow {
+    seq: u64,
+    counter: u64,
+    latency_ns: u64,
+    raw: [i64; 3],
+    si: [f64; 3],
+    cmd_frames: u64,
+    current_raw: i64,
+}
+
+fn node_rows(csv: &str) -> Vec<NodeRow> {
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().expect("node log header").split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap_or_else(|| panic!("no column {name}"));
+    let c = [
+        col("seq"),
+        col("counter"),
+        col("latency_ns"),
+        col("a_base_raw"),
+        col("a_mass_raw"),
+        col("x_rel_raw"),
+        col("a_base_si"),
+        col("a_mass_si"),
+        col("x_rel_si"),
+        col("cmd_frames"),
+        col("current_raw"),
+    ];
+    lines
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            let i = |k: usize| f[c[k]].parse::<i64>().unwrap_or_else(|e| panic!("{l}: {e}"));
+            let x = |k: usize| f[c[k]].parse::<f64>().unwrap_or_else(|e| panic!("{l}: {e}"));
+            NodeRow {
+                seq: i(0) as u64,
+                counter: i(1) as u64,
+                latency_ns: i(2) as u64,
+                raw: [i(3), i(4), i(5)],
+                si: [x(6), x(7), x(8)],
+                cmd_frames: i(9) as u64,
+                current_raw: i(10),
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn daemon_and_sim_node_close_the_loop_over_vcan() {
+    let dir = std::env::temp_dir().join(format!("rig-qemu-can-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let cfg_path = dir.join("c.toml");
+    std::fs::write(&cfg_path, CONFIG).unwrap();
+    let dbc = workspace().join("config/can/rig-sensor-node.dbc");
+    let guest = QemuGuest::new()
+        .modules(&["vcan", "can-raw"])
+        .binary(rig_binary())
+        .file(&cfg_path, "/work/c.toml")
+        .file(&dbc, "/work/config/can/rig-sensor-node.dbc")
+        .memory_mb(512)
+        .script(SCRIPT);
+    let Some(out) = guest.run_or_skip(240) else { return };
+    out.assert_passed();
+    let _ = std::fs::remove_dir_all(&dir);
+
+    // The layout the daemon used, compiled on the host from the same files.
+    let mut can: CanConfig = toml::from_str::<toml::Table>(CONFIG).unwrap()["can"].clone().try_into().unwrap();
+    can.dbc = dbc;
+    let layout = CanLayout::new(&can, &hal::can::layout::load_dbc(&can.dbc).unwrap()).unwrap();
+    let sig: Vec<_> = (0..3).map(|i| layout.signal(i).unwrap().clone()).collect();
+
+    let node = node_rows(&out.section("node").expect("node section"));
+    let mcap = base64_decode(&out.section("mcap").expect("mcap section"));
+    let log_path = std::env::temp_dir().join(format!("rig-qemu-can-{}.mcap", std::process::id()));
+    std::fs::write(&log_path, &mcap).unwrap();
+    let log = read_states(&log_path).expect("the daemon's log reads");
+    let _ = std::fs::remove_file(&log_path);
+    let recs = &log.records;
+    assert!(recs.len() >= 250, "{} cycles logged", recs.len());
+    assert!(node.len() >= recs.len(), "{} answers for {} cycles", node.len(), recs.len());
+    for (k, r) in node.iter().enumerate() {
+        assert_eq!((r.seq, r.counter), (k as u64, k as u64 % 256), "answers in order with a rolling counter");
+    }
+
+    // Sensor values: each fresh sample is the decoding of one frame, in order, no newer than its SYNC.
+    let mut next = 0usize;
+    let (mut fresh, mut behind) = (0usize, 0usize);
+    for (i, r) in recs.iter().enumerate() {
+        if !r.status[..3].iter().all(|s| *s == SignalStatus::Fresh) {
+            continue;
+        }
+        let logged = [r.a_base, r.a_mass, r.x_rel];
+        let found = (next..=i.min(node.len() - 1))
+            .rev()
+            .find(|&j| (0..3).all(|s| sig[s].raw_to_si(node[j].raw[s]).to_bits() == logged[s].to_bits()));
+        let j = found.unwrap_or_else(|| {
+            panic!("cycle {i} (record {}): logged {logged:?} is no frame the node sent since answer {next}", r.cycle)
+        });
+        for s in 0..3 {
+            let err = (logged[s] - node[j].si[s]).abs();
+            assert!(err <= sig[s].resolution_si() / 2.0 * (1.0 + 1e-9), "signal {s} of answer {j}: error {err}");
+        }
+        fresh += 1;
+        behind += usize::from(j < i);
+        next = j + 1;
+    }
+    assert!(fresh * 10 >= recs.len() * 9, "only {fresh} of {} cycles had fresh samples", recs.len());
+
+    // Commands: the one written in cycle i arrived before SYNC i + 1, as its DBC encoding.
+    let cur = &layout.tx.current;
+    for (i, r) in recs.iter().enumerate().take(node.len() - 1) {
+        let a = &node[i + 1];
+        assert_eq!(a.cmd_frames, 1, "answer {}: one command frame before each SYNC", i + 1);
+        assert_eq!(a.current_raw, cur.codec.to_raw(r.current_a / cur.scale), "command of cycle {i}: {} A", r.current_a);
+    }
+    let active = recs.iter().filter(|r| r.current_a > 0.0).count();
+    assert!(active > recs.len() / 3, "the law commanded current in only {active} cycles");
+
+    // Stale signals: only after an overrun, or read sooner after the SYNC than the node answered.
+    let timing: HashMap<u64, _> = log.timings.iter().map(|t| (t.cycle, *t)).collect();
+    let first_fresh = recs.iter().position(|r| r.status[0] == SignalStatus::Fresh).unwrap_or(0);
+    let (mut after_overrun, mut node_slower) = (0, 0);
+    for i in first_fresh.max(1)..recs.len() {
+        if recs[i].status[..3].iter().all(|s| *s == SignalStatus::Fresh) {
+            continue;
+        }
+        let (prev, cur_t) = (timing[&recs[i - 1].cycle], timing[&recs[i].cycle]);
+        if cur_t.cycle > prev.cycle + 1 {
+            after_overrun += 1;
+        } else if cur_t.woke_ns.saturating_sub(prev.end_ns) < node.get(i).map_or(u64::MAX, |a| a.latency_ns) {
+            node_slower += 1;
+        } else {
+            panic!(
+                "cycle {} is stale ({:?}) without an overrun: read {} us after its SYNC, the node answered in {} us",
+                cur_t.cycle,
+                recs[i].status,
+                cur_t.woke_ns.saturating_sub(prev.end_ns) / 1000,
+                node.get(i).map_or(0, |a| a.latency_ns / 1000)
+            );
+        }
+    }
+    let lat: Vec<u64> = node.iter().map(|a| a.latency_ns).collect();
+    let mut sorted = lat.clone();
+    sorted.sort_unstable();
+    println!(
+        "CAN closed loop: {} cycles, {fresh} fresh ({behind} one or more answers behind), {} node answers; stale: {after_overrun} \
+         after an overrun, {node_slower} read before the node answered; SYNC-to-answer latency in the node: min {} us, \
+         median {} us, max {} us; {active} cycles with current; guest run {:.1} s",
+        recs.len(),
+        node.len(),
+        sorted[0] / 1000,
+        sorted[sorted.len() / 2] / 1000,
+        sorted[sorted.len() - 1] / 1000,
+        out.elapsed.as_secs_f64()
+    );
+}

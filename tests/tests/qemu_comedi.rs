@@ -1,0 +1,211 @@
+//! The comedi backend and the real `rig` daemon closed loop through a real kernel driver: Debian's kernel
+//! in QEMU with comedi_test loaded (AO channel n loops back to AI channel n). Skips with one line where
+//! QEMU cannot be had; fails with the guest's serial log when a check inside it fails.
+//!
+//! Inside the guest: `comedi_guest check` (src/bin/comedi_guest.rs: device info, config errors naming
+//! the channel, fail-safe at open, SI decoding within one LSB on both ranges, command -> AO -> AI,
+//! shaker drive, clamping reported, rails as OutOfRange, no allocation), `rig daq-check`, and two
+//! `rig run`s: one with a saturated accelerometer (the loop must hold the fail-safe current throughout
+//! and log why) and one with plausible inputs (the command must arrive on the read-back channel one
+//! cycle later). Both runs must leave the fail-safe current on the damper output. The logs come out of
+//! the guest base64-encoded on the serial console and are read here with the daemon's own reader.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use rig_daemon::log::{read_states, ReadLog};
+use rig_tests::qemu::{GuestOutput, QemuGuest};
+
+const CONFIG: &str = "/cfg/comedi-test.toml";
+/// The config's damper gain and fail-safe current.
+const GAIN_A_PER_V: f64 = 0.04;
+const FAIL_SAFE_A: f64 = 0.05;
+
+fn raw10(volts: f64) -> u32 {
+    ((volts + 10.0) / 20.0 * 65535.0).round() as u32
+}
+
+/// The `rig` binary of this workspace, built if needed (same profile and target directory).
+fn rig_binary() -> PathBuf {
+    if let Some(p) = std::env::var_os("RIG_BIN") {
+        return PathBuf::from(p);
+    }
+    let exe = std::env::current_exe().expect("test executable path");
+    let profile_dir = exe.parent().and_then(Path::parent).expect("target/<profile>/deps/<test>");
+    let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+    let status = Command::new(cargo)
+        .args(["build", "--quiet", "-p", "rig-daemon", "--bin", "rig"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .status()
+        .expect("running cargo build for the rig binary");
+    assert!(status.success(), "cargo build -p rig-daemon --bin rig failed");
+    let rig = profile_dir.join("rig");
+    assert!(rig.is_file(), "{} not found after building it", rig.display());
+    rig
+}
+
+const SCRIPT: &str = r#"
+set -e
+comedi_guest check
+echo BEGIN daq-check
+rig daq-check --config /cfg/comedi-test.toml
+echo END daq-check
+
+# Run 1: the base accelerometer sits at the +10 V rail; garbage on the damper output before start.
+comedi_guest set 1 65535
+comedi_guest set 2 32768
+comedi_guest set 3 33000
+comedi_guest set 0 60000
+rig run --config /cfg/comedi-test.toml --duration 1 --summary-json /tmp/sat.json > /tmp/sat.txt 2>&1 || { cat /tmp/sat.txt; exit 1; }
+echo BEGIN sat-summary
+cat /tmp/sat.json
+echo END sat-summary
+echo BEGIN sat-damper
+comedi_guest get 0
+echo END sat-damper
+echo BEGIN sat-log
+base64 /tmp/logs/*.mcap
+echo END sat-log
+rm -r /tmp/logs
+
+# Run 2: plausible constant inputs (1 V, -0.5 V, 0.2 V); the estimator settles and the law drives.
+comedi_guest set 1 36044
+comedi_guest set 2 31130
+comedi_guest set 3 33423
+rig run --config /cfg/comedi-test.toml --duration 1.5 --summary-json /tmp/run.json > /tmp/run.txt 2>&1 || { cat /tmp/run.txt; exit 1; }
+echo BEGIN run-damper
+comedi_guest get 0
+echo END run-damper
+echo BEGIN run-log
+base64 /tmp/logs/*.mcap
+echo END run-log
+"#;
+
+fn section(out: &GuestOutput, name: &str) -> String {
+    out.section(name).unwrap_or_else(|| panic!("no section {name} in the guest output:\n{}", out.serial))
+}
+
+/// Decode a base64 section and read it as an MCAP log.
+fn log_of(out: &GuestOutput, name: &str) -> ReadLog {
+    let text: String = section(out, name).split_whitespace().collect();
+    let bytes = base64_decode(&text);
+    let path = std::env::temp_dir().join(format!("rig-qemu-{}-{name}.mcap", std::process::id()));
+    std::fs::write(&path, bytes).expect("writing the guest's log");
+    let log = read_states(&path).unwrap_or_else(|e| panic!("reading the guest's {name}: {e}"));
+    let _ = std::fs::remove_file(&path);
+    log
+}
+
+fn base64_decode(s: &str) -> Vec<u8> {
+    let val = |c: u8| match c {
+        b'A'..=b'Z' => c - b'A',
+        b'a'..=b'z' => c - b'a' + 26,
+        b'0'..=b'9' => c - b'0' + 52,
+        b'+' => 62,
+        b'/' => 63,
+        _ => panic!("not base64: {c}"),
+    } as u32;
+    let mut out = Vec::with_capacity(s.len() * 3 / 4);
+    for chunk in s.as_bytes().chunks(4) {
+        let n = chunk.iter().take_while(|&&c| c != b'=').count();
+        let mut acc = 0u32;
+        for (i, &c) in chunk.iter().take(n).enumerate() {
+            acc |= val(c) << (18 - 6 * i);
+        }
+        out.extend_from_slice(&acc.to_be_bytes()[1..n.max(1)]);
+    }
+    out
+}
+
+fn raw_in(out: &GuestOutput, name: &str) -> u32 {
+    section(out, name).trim().parse().unwrap_or_else(|e| panic!("section {name}: {e}"))
+}
+
+#[test]
+fn comedi_backend_and_daemon_closed_loop_through_comedi_test() {
+    let guest = QemuGuest::new()
+        .memory_mb(512)
+        .modules(&["comedi_test"])
+        .binary(env!("CARGO_BIN_EXE_comedi_guest"))
+        .file(Path::new(env!("CARGO_MANIFEST_DIR")).join("qemu/comedi-test.toml"), CONFIG)
+        .script(SCRIPT);
+    // Only build the daemon when the guest can run at all.
+    let guest = match QemuGuest::available() {
+        Err(e) => {
+            println!("SKIP: QEMU guest test not run: {e}");
+            return;
+        }
+        Ok(_) => guest.binary(rig_binary()),
+    };
+    let Some(out) = guest.run_or_skip(240) else { return };
+    out.assert_passed();
+    println!("guest ran in {:.1} s", out.elapsed.as_secs_f64());
+    for l in out.serial.lines().filter(|l| l.starts_with("ok: ")) {
+        println!("guest {l}");
+    }
+
+    // rig daq-check: the device, every input with raw and SI values, the damper's volts.
+    let dc = section(&out, "daq-check");
+    for want in [
+        "device /dev/comedi0 (driver comedi_test, board comedi_test)",
+        "subdevice 0 (AI, 8 channels, maxdata 65535, ranges 0: -10..10 V, 1: -5..5 V)",
+        "subdevice 1 (AO, 8 channels, maxdata 65535",
+        "comedi.a_base  AI 0/1 range 0 (-10..10 V) aref ground: raw",
+        "comedi.force   AI 0/0",
+        "comedi.damper  AO 1/0 range 0 (-10..10 V), 65536 counts",
+        "fail-safe 0.05 A -> +1.250 V, I_max 0.4 A -> +10.000 V",
+        "ok: /dev/comedi0 matches [comedi]",
+    ] {
+        assert!(dc.contains(want), "daq-check output lacks {want:?}:\n{dc}");
+    }
+
+    // Run 1: a saturated accelerometer holds the loop in fail-safe (bad sample) and says so.
+    let sat: serde_json::Value = serde_json::from_str(&section(&out, "sat-summary")).expect("summary JSON");
+    assert_eq!(sat["backend"], "comedi", "{sat}");
+    assert!(sat["cycles"].as_u64().unwrap() >= 100, "{sat}");
+    assert_eq!(sat["final_write_ok"], true, "{sat}");
+    assert_eq!(sat["last_command_a"].as_f64(), Some(FAIL_SAFE_A), "{sat}");
+    assert!(sat["fail_safe_transitions"]["bad-sample"].as_u64().unwrap_or(0) >= 1, "{sat}");
+    let log = log_of(&out, "sat-log");
+    assert!(!log.records.is_empty());
+    for r in &log.records {
+        assert_eq!(r.status[0], hal::SignalStatus::OutOfRange, "cycle {}: a_base at the rail", r.cycle);
+        assert_eq!(r.current_a, FAIL_SAFE_A, "cycle {}: fail-safe current", r.cycle);
+        assert_eq!(r.fail_safe, Some(rig_daemon::safety::FailCause::BadSample), "cycle {}", r.cycle);
+    }
+    assert!(
+        log.events.iter().any(|e| e.text.contains("bad-sample")),
+        "the log must say why: {:?}",
+        log.events.iter().map(|e| &e.text).collect::<Vec<_>>()
+    );
+    let fs_raw = raw10(FAIL_SAFE_A / GAIN_A_PER_V);
+    assert!(raw_in(&out, "sat-damper").abs_diff(fs_raw) <= 1, "after run 1 the damper AO holds the fail-safe");
+
+    // Run 2: inputs decode as wired, the law drives, and each command arrives on the read-back channel
+    // (the load-cell slot, 1 N/V) in the next cycle's sample: one INSNLIST writes it, then reads.
+    let log = log_of(&out, "run-log");
+    let n = log.records.len();
+    assert!(n >= 100, "{n} records");
+    let lsb = 20.0 / 65535.0;
+    let a_per_v = 0.1 / 9.80665;
+    let mut driven = 0;
+    for w in log.records.windows(2) {
+        let (a, b) = (&w[0], &w[1]);
+        assert!((a.a_base * a_per_v - 1.0).abs() < 2.0 * lsb, "a_base {} m/s^2 is not 1 V", a.a_base);
+        assert!((a.a_mass * a_per_v + 0.5).abs() < 2.0 * lsb, "a_mass {} m/s^2 is not -0.5 V", a.a_mass);
+        assert!((a.x_rel * 33.0 - 0.2).abs() < 2.0 * lsb, "x_rel {} m is not 0.2 V", a.x_rel);
+        if b.cycle == a.cycle + 1 {
+            let volts = a.current_a / GAIN_A_PER_V;
+            assert!(
+                (b.force - volts).abs() <= lsb,
+                "cycle {}: commanded {} A ({volts} V), read back {} V",
+                a.cycle,
+                a.current_a,
+                b.force
+            );
+        }
+        driven += usize::from(a.fail_safe.is_none());
+    }
+    assert!(driven > 0, "the estimator settled and the law drove some cycles");
+    assert!(raw_in(&out, "run-damper").abs_diff(fs_raw) <= 1, "after run 2 the damper AO holds the fail-safe");
+}
