@@ -12,7 +12,7 @@ pub enum HalError {
         reason: &'static str,
     },
     /// An OS call failed with an errno.
-    #[error("{op} failed: errno {errno}")]
+    #[error("{op} failed: errno {errno} ({})", os_text(*errno))]
     Os {
         /// The operation, e.g. `COMEDI_INSNLIST`.
         op: &'static str,
@@ -25,4 +25,13 @@ pub enum HalError {
     /// Injected by a simulated backend's fault schedule.
     #[error("injected fault: {0}")]
     Injected(&'static str),
+}
+
+/// The OS's text for `errno` ("No such device"), without std's " (os error N)" suffix.
+fn os_text(errno: i32) -> String {
+    let s = std::io::Error::from_raw_os_error(errno).to_string();
+    match s.find(" (os error") {
+        Some(at) => s[..at].to_string(),
+        None => s,
+    }
 }

@@ -4,11 +4,13 @@
 //!
 //! Inside the guest: `comedi_guest check` (src/bin/comedi_guest.rs: device info, config errors naming
 //! the channel, fail-safe at open, SI decoding within one LSB on both ranges, command -> AO -> AI,
-//! shaker drive, clamping reported, rails as OutOfRange, no allocation), `rig daq-check`, and two
-//! `rig run`s: one with a saturated accelerometer (the loop must hold the fail-safe current throughout
-//! and log why) and one with plausible inputs (the command must arrive on the read-back channel one
-//! cycle later). Both runs must leave the fail-safe current on the damper output. The logs come out of
-//! the guest base64-encoded on the serial console and are read here with the daemon's own reader.
+//! shaker drive, clamping reported, rails as OutOfRange, no allocation, the INSNLIST's cost), `rig
+//! daq-check`, and four `rig run`s: one with a saturated accelerometer (the loop must hold the fail-safe
+//! current throughout and log why), one with plausible inputs (the command must arrive on the read-back
+//! channel one cycle later), one closed loop with the simulated plant in a second process (`comedi_guest
+//! plant`, tests/qemu/comedi-loop.toml; see [`closed_loop_with_the_plant`] for the matching), and one
+//! where the driver is detached under the running daemon ([`device_gone`]). The logs come out of the
+//! guest base64-encoded on the serial console and are read here with the daemon's own reader.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -17,6 +19,7 @@ use rig_daemon::log::{read_states, ReadLog};
 use rig_tests::qemu::{GuestOutput, QemuGuest};
 
 const CONFIG: &str = "/cfg/comedi-test.toml";
+const LOOP_CONFIG: &str = "/cfg/comedi-loop.toml";
 /// The config's damper gain and fail-safe current.
 const GAIN_A_PER_V: f64 = 0.04;
 const FAIL_SAFE_A: f64 = 0.05;
@@ -79,6 +82,47 @@ echo END run-damper
 echo BEGIN run-log
 base64 /tmp/logs/*.mcap
 echo END run-log
+rm -r /tmp/logs
+
+# Run 3: closed loop with the simulated plant in a second process (tests/qemu/comedi-loop.toml).
+comedi_guest plant /tmp/plant.stop > /tmp/plant.txt &
+plant=$!
+sleep 0.3
+rig run --config /cfg/comedi-loop.toml --duration 2 > /tmp/loop.txt 2>&1 || { cat /tmp/loop.txt; exit 1; }
+touch /tmp/plant.stop
+wait $plant || { cat /tmp/plant.txt; exit 1; }
+echo BEGIN plant
+cat /tmp/plant.txt
+echo END plant
+echo BEGIN loop-log
+base64 /tmp/logs/*.mcap
+echo END loop-log
+rm -r /tmp/logs
+
+# Run 4 (last: the device is gone afterwards): the driver is detached under the running daemon.
+comedi_guest set 0 0
+rig run --config /cfg/comedi-loop.toml --duration 10 --summary-json /tmp/gone.json > /tmp/gone.txt 2>&1 &
+daemon=$!
+comedi_guest wait-change 0 0
+sleep 0.5
+echo BEGIN rmmod
+rmmod comedi_test 2>&1 && echo "rmmod succeeded"
+echo END rmmod
+comedi_guest detach
+rc=0
+wait $daemon || rc=$?
+echo BEGIN gone-exit
+echo $rc
+echo END gone-exit
+echo BEGIN gone-out
+cat /tmp/gone.txt
+echo END gone-out
+echo BEGIN gone-summary
+cat /tmp/gone.json
+echo END gone-summary
+echo BEGIN gone-log
+base64 /tmp/logs/*.mcap
+echo END gone-log
 "#;
 
 fn section(out: &GuestOutput, name: &str) -> String {
@@ -128,6 +172,7 @@ fn comedi_backend_and_daemon_closed_loop_through_comedi_test() {
         .modules(&["comedi_test"])
         .binary(env!("CARGO_BIN_EXE_comedi_guest"))
         .file(Path::new(env!("CARGO_MANIFEST_DIR")).join("qemu/comedi-test.toml"), CONFIG)
+        .file(Path::new(env!("CARGO_MANIFEST_DIR")).join("qemu/comedi-loop.toml"), LOOP_CONFIG)
         .script(SCRIPT);
     // Only build the daemon when the guest can run at all.
     let guest = match QemuGuest::available() {
@@ -208,4 +253,140 @@ fn comedi_backend_and_daemon_closed_loop_through_comedi_test() {
     }
     assert!(driven > 0, "the estimator settled and the law drove some cycles");
     assert!(raw_in(&out, "run-damper").abs_diff(fs_raw) <= 1, "after run 2 the damper AO holds the fail-safe");
+
+    closed_loop_with_the_plant(&out);
+    device_gone(&out);
+}
+
+/// One `S` line of `comedi_guest plant`: the truth in SI and the raws written to AO 1..3.
+struct Step {
+    truth: [f64; 3],
+    raw: [u32; 3],
+}
+
+/// `daemon` (consecutive repeats collapsed) must appear as one contiguous run of `helper` (repeats
+/// collapsed too): every value in between was seen, none skipped, none invented.
+fn contiguous<T: PartialEq + std::fmt::Debug>(what: &str, daemon: &[T], helper: &[T]) {
+    let collapse = |v: &[T]| -> Vec<usize> { (0..v.len()).filter(|&i| i == 0 || v[i] != v[i - 1]).collect() };
+    let (d, h) = (collapse(daemon), collapse(helper));
+    assert!(!d.is_empty(), "{what}: nothing logged");
+    let fits = |s: usize| s + d.len() <= h.len() && d.iter().zip(&h[s..]).all(|(&a, &b)| daemon[a] == helper[b]);
+    let start = (0..h.len()).find(|&s| fits(s)).unwrap_or_else(|| {
+        let first_bad = (0..h.len())
+            .filter(|&s| helper[h[s]] == daemon[d[0]])
+            .map(|s| d.iter().zip(&h[s..]).take_while(|(&a, &b)| daemon[a] == helper[b]).count())
+            .max();
+        panic!(
+            "{what}: the daemon's {} distinct values are not one contiguous run of the helper's {} \
+             (longest matching prefix {first_bad:?}; daemon starts {:?})",
+            d.len(),
+            h.len(),
+            &daemon[d[0]]
+        )
+    });
+    println!("{what}: {} distinct values, all matched in order (helper {}..{})", d.len(), start, start + d.len());
+}
+
+/// Run 3: the daemon against the simulated plant in a second process, not synchronised with it.
+///
+/// Matching: each INSNLIST runs under the device's mutex, so a daemon sample is one whole helper step
+/// (the three raws it wrote together) and a helper poll sees one whole daemon write. The helper holds
+/// each step for 25 ms (5 daemon cycles) and polls the command every 1 ms (5 polls per cycle), so with
+/// consecutive repeats collapsed both sides see the same sequence: the daemon's sensor sequence (raws
+/// recovered from its logged SI values) is a contiguous run of the helper's steps, and the daemon's
+/// logged commands (as raws) a contiguous run of what the helper polled. Values then match within one
+/// LSB: sensors against the plant's truth, currents against what the helper recovered.
+fn closed_loop_with_the_plant(out: &GuestOutput) {
+    let text = section(out, "plant");
+    let mut steps = Vec::new();
+    let mut polled = Vec::new();
+    for l in text.lines() {
+        let f: Vec<&str> = l.split_whitespace().collect();
+        match f.first() {
+            Some(&"S") => steps.push(Step {
+                truth: [3, 4, 5].map(|i| f[i].parse().expect("truth")),
+                raw: [6, 7, 8].map(|i| f[i].parse().expect("raw")),
+            }),
+            Some(&"D") => polled.push(f[2].parse::<u32>().expect("raw")),
+            _ => {}
+        }
+    }
+    let log = log_of(out, "loop-log");
+    assert!(log.records.len() >= 200, "{} records", log.records.len());
+    assert!(steps.len() >= 40, "{} plant steps", steps.len());
+    let accel_v = 0.1 / 9.80665;
+    let (lsb_v, volts_of) = (20.0 / 65535.0, |raw: u32| -10.0 + 20.0 * raw as f64 / 65535.0);
+    let raw_of = |v: f64| raw10(v);
+    // Sensors: the daemon's SI back to raws (its calibration inverted), matched against the steps.
+    let seen: Vec<[u32; 3]> = log
+        .records
+        .iter()
+        .map(|r| {
+            assert!(
+                !r.read_failed && r.status[..3].iter().all(|s| *s == hal::SignalStatus::Fresh),
+                "cycle {}",
+                r.cycle
+            );
+            [raw_of(r.a_base * accel_v), raw_of(r.a_mass * accel_v), raw_of(r.x_rel * 33.0)]
+        })
+        .collect();
+    let written: Vec<[u32; 3]> = steps.iter().map(|s| s.raw).collect();
+    contiguous("sensors (a_base, a_mass, x_rel raws)", &seen, &written);
+    let lsb_si = [lsb_v / accel_v, lsb_v / accel_v, lsb_v / 33.0];
+    for (r, raw) in log.records.iter().zip(&seen) {
+        let step = steps.iter().find(|s| s.raw == *raw).expect("matched above");
+        for (i, v) in [r.a_base, r.a_mass, r.x_rel].into_iter().enumerate() {
+            let err = (v - step.truth[i]).abs();
+            assert!(
+                err <= lsb_si[i],
+                "cycle {} signal {i}: read {v}, plant truth {}, {err} > 1 LSB",
+                r.cycle,
+                step.truth[i]
+            );
+        }
+    }
+    // Currents: each logged command as the raw the damper AO holds, matched against the helper's polls.
+    let commanded: Vec<u32> = log.records.iter().map(|r| raw10(r.current_a / GAIN_A_PER_V)).collect();
+    contiguous("damper commands (raws)", &commanded, &polled);
+    for r in &log.records {
+        let raw = raw10(r.current_a / GAIN_A_PER_V);
+        let recovered = polled
+            .iter()
+            .map(|&p| volts_of(p) * GAIN_A_PER_V)
+            .find(|a| (a - r.current_a).abs() <= 0.5 * lsb_v * GAIN_A_PER_V);
+        assert!(
+            recovered.is_some(),
+            "cycle {}: {} A (raw {raw}) not recovered by the helper within one LSB",
+            r.cycle,
+            r.current_a
+        );
+    }
+    let driven = log.records.iter().filter(|r| r.fail_safe.is_none()).count();
+    assert!(driven > 0, "the estimator settled and the law drove some cycles");
+}
+
+/// Run 4: the module cannot be unloaded while the device is open (rmmod is refused), but
+/// COMEDI_DEVCONFIG detaches the driver under the running daemon: every INSNLIST then fails with
+/// ENODEV, the loop holds the fail-safe (`hal-error`), logs why, and the HAL error policy stops it.
+fn device_gone(out: &GuestOutput) {
+    let rmmod = section(out, "rmmod");
+    assert!(rmmod.contains("can't unload module 'comedi_test'"), "rmmod must be refused while open: {rmmod}");
+    assert_eq!(section(out, "gone-exit").trim(), "5", "exit 5 (HAL error policy):\n{}", section(out, "gone-out"));
+    let sum: serde_json::Value = serde_json::from_str(&section(out, "gone-summary")).expect("summary JSON");
+    assert_eq!(sum["stopped_by"], "hal error policy", "{sum}");
+    assert_eq!(sum["final_write_ok"], false, "the device is gone: the last write cannot succeed ({sum})");
+    let log = log_of(out, "gone-log");
+    let first = log.records.iter().position(|r| r.read_failed).expect("some cycle's read failed");
+    assert!(first > 0, "the daemon ran before the device went away");
+    for r in &log.records[first..] {
+        assert_eq!(r.fail_safe, Some(rig_daemon::safety::FailCause::HalError), "cycle {}", r.cycle);
+        assert_eq!(r.current_a, FAIL_SAFE_A, "cycle {}: fail-safe current", r.cycle);
+    }
+    let texts: Vec<&str> = log.events.iter().map(|e| e.text.as_str()).collect();
+    for want in [
+        "hal error: COMEDI_INSNLIST failed: errno 19 (No such device)",
+        "hal error policy: stopping after 40 consecutive failed cycles",
+    ] {
+        assert!(texts.iter().any(|t| t.contains(want)), "the log must say {want:?}: {texts:?}");
+    }
 }

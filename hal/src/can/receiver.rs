@@ -51,6 +51,8 @@ pub struct Receiver {
     /// (id with bit 31 set for extended ids, frames) of frames no mapped message has.
     unknown: [(u32, u64); UNKNOWN_IDS],
     unknown_len: usize,
+    /// Frames of unmapped ids, all of them (also those past the [`UNKNOWN_IDS`] remembered).
+    unknown_frames: u64,
 }
 
 impl Receiver {
@@ -64,6 +66,7 @@ impl Receiver {
             latency: LatencyStats::default(),
             unknown: [(0, 0); UNKNOWN_IDS],
             unknown_len: 0,
+            unknown_frames: 0,
         }
     }
 
@@ -87,13 +90,19 @@ impl Receiver {
         self.unknown[..self.unknown_len].iter().map(|&(id, n)| (id & 0x1FFF_FFFF, id >> 31 == 1, n))
     }
 
+    /// Frames of identifiers no mapped message has, all of them.
+    pub fn unknown_frames(&self) -> u64 {
+        self.unknown_frames
+    }
+
     /// A SYNC went out at `t_ns` (CLOCK_REALTIME).
     pub fn sync_sent(&mut self, t_ns: u64) {
         self.sync_tx_ns = Some(t_ns);
     }
 
     /// Take in one data frame received at `rx_ns` (CLOCK_REALTIME). Frames of unmapped ids are counted;
-    /// frames shorter than the DBC's DLC are counted and dropped.
+    /// frames whose DLC is not the DBC's are counted and dropped (a different length is a different
+    /// layout: decoding it could put any bytes into a signal).
     pub fn on_frame(&mut self, id: u32, extended: bool, data: &[u8], rx_ns: u64) {
         let Some(i) = self.layout.rx.iter().position(|m| m.id == id && m.extended == extended) else {
             self.count_unknown(id, extended);
@@ -101,7 +110,7 @@ impl Receiver {
         };
         let m = &self.layout.rx[i];
         let st = &mut self.states[i];
-        if data.len() < m.dlc as usize {
+        if data.len() != m.dlc as usize {
             st.bad_dlc += 1;
             return;
         }
@@ -117,6 +126,7 @@ impl Receiver {
     }
 
     fn count_unknown(&mut self, id: u32, extended: bool) {
+        self.unknown_frames += 1;
         let key = id | (u32::from(extended) << 31);
         if let Some(e) = self.unknown[..self.unknown_len].iter_mut().find(|e| e.0 == key) {
             e.1 += 1;
@@ -208,9 +218,10 @@ mod tests {
         // A new frame, read too late: older than 1.5 periods (750 us).
         r.on_frame(385, false, &frame(&r, 0.0, 0.0, 0.0, 2), 2_000_000);
         assert_eq!(r.sample(2_750_001, 0).a_mass.status, SignalStatus::Stale);
-        // A short frame is dropped and counted.
-        r.on_frame(385, false, &[0u8; 4], 3_000_000);
+        // A frame of another DLC is dropped and counted: the value read stays the last good one.
+        r.on_frame(385, false, &[0x55u8; 7], 3_000_000);
         assert_eq!(r.states()[0].bad_dlc, 1);
+        assert_eq!(r.states()[0].rx_ns, Some(2_000_000));
         // Rail values are out of range.
         r.on_frame(385, false, &frame(&r, 1e6, 0.0, 0.0, 3), 4_000_000);
         let s = r.sample(4_000_001, 0);
@@ -221,5 +232,8 @@ mod tests {
         r.on_frame(0x123, true, &[1, 2], 7);
         let u: Vec<_> = r.unknown_ids().collect();
         assert_eq!(u, vec![(0x123, false, 2), (0x123, true, 1)]);
+        // The extended id 0x181 is not the standard one.
+        r.on_frame(385, true, &[0u8; 8], 8);
+        assert_eq!(r.unknown_frames(), 4);
     }
 }

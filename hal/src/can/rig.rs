@@ -60,9 +60,19 @@ pub fn error_class(bits: u32) -> &'static str {
     }
 }
 
-/// Counts of what went wrong, for `rig can-check` and the report.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+/// Counts of what went wrong, for `rig can-check` and the run summary.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 pub struct CanCounters {
+    /// Frames of mapped messages taken in (wrong-DLC frames not included).
+    pub frames: u64,
+    /// Frames of mapped ids dropped because their DLC was not the DBC's.
+    pub bad_dlc: u64,
+    /// Frames of ids no mapped message has (ignored).
+    pub unknown_frames: u64,
+    /// Distinct such ids (at most [`super::receiver::UNKNOWN_IDS`] are remembered).
+    pub unknown_ids: u64,
+    /// Counter jumps (frames lost) over the mapped messages.
+    pub counter_gaps: u64,
     /// Error frames received.
     pub error_frames: u64,
     /// Of which bus-off.
@@ -192,9 +202,17 @@ impl CanRig {
         &self.rx
     }
 
-    /// Error counts.
+    /// Error counts, the receive side's included.
     pub fn counters(&self) -> CanCounters {
-        self.counters
+        let st = self.rx.states();
+        CanCounters {
+            frames: st.iter().map(|m| m.frames).sum(),
+            bad_dlc: st.iter().map(|m| m.bad_dlc).sum(),
+            unknown_frames: self.rx.unknown_frames(),
+            unknown_ids: self.rx.unknown_ids().count() as u64,
+            counter_gaps: st.iter().map(|m| m.counter_gaps).sum(),
+            ..self.counters
+        }
     }
 
     /// The interface name.
@@ -291,7 +309,7 @@ fn io_error(iface: &'static str, op: &'static str, e: &std::io::Error) -> HalErr
         Some(libc::ENETDOWN) => HalError::Device {
             device: iface,
             reason:
-                "the interface is down (ENETDOWN), e.g. after bus-off: `ip link set <iface> up` (or enable restart-ms)",
+                "the interface is down (ENETDOWN: set down, or bus-off without restart-ms): `ip link set <iface> up`",
         },
         Some(libc::ENOBUFS) | Some(libc::EAGAIN) => {
             HalError::Device { device: iface, reason: "transmit queue full (ENOBUFS): the bus does not take frames" }

@@ -15,7 +15,7 @@ pub struct MessageState {
     pub counter_at_read: Option<i64>,
     /// Frames received.
     pub frames: u64,
-    /// Frames dropped because their DLC was shorter than the DBC's.
+    /// Frames dropped because their DLC was not the DBC's.
     pub bad_dlc: u64,
     /// Times a frame came with the same counter as the frame before it.
     pub repeated_counter: u64,

@@ -123,7 +123,7 @@ fn report(rig: &CanRig, seen: &[SignalSeen; 4], reads: u64, elapsed: f64, errors
             st.rx_ns.map_or("never".to_string(), |t| format!("{:.3} ms ago", now.saturating_sub(t) as f64 * 1e-6));
         let _ = writeln!(
             out,
-            "  {:<20} id {:#05x}{}: {:>7} frames, {rate:>8.1} Hz, last {age}; {} short, {} repeated counter, {} counter gaps",
+            "  {:<20} id {:#05x}{}: {:>7} frames, {rate:>8.1} Hz, last {age}; {} wrong DLC, {} repeated counter, {} counter gaps",
             m.name,
             m.id,
             if m.extended { " (ext)" } else { "" },

@@ -8,6 +8,11 @@
 //!
 //! With `--log FILE` every answer is one CSV line (docs/can.md): what was sent (raw and SI), the
 //! command it followed and the SYNC-to-answer latency, so a test can check the daemon end to end.
+//!
+//! `--junk` (a test aid) follows every answer with frames a receiver must ignore: the first sensor
+//! message's id with another DLC, an identifier the DBC does not have, and the first sensor message's
+//! id as an extended identifier. An interface going down (ENETDOWN) is waited out, not fatal: the node
+//! stands for a device on the far side of the bus, which does not see the daemon's interface go down.
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -41,6 +46,9 @@ pub struct SimNodeArgs {
     /// Stop after this many seconds (default: until SIGTERM/SIGINT).
     #[arg(long)]
     pub duration: Option<f64>,
+    /// Test aid: after each answer send a wrong-DLC frame and two frames of unknown ids (module docs).
+    #[arg(long)]
+    pub junk: bool,
 }
 
 fn id(id: u32, extended: bool) -> Option<Id> {
@@ -63,7 +71,28 @@ pub fn log_header(layout: &CanLayout) -> String {
             h += &format!(",{name}_raw,{name}_si");
         }
     }
-    h + ",cmd_frames,current_raw,current_a,shaker_raw"
+    h + ",cmd_frames,current_raw,current_a,shaker_raw,junk_frames"
+}
+
+/// The frames `--junk` sends after each answer: (id, data), all of them to be ignored by a receiver.
+fn junk_frames(layout: &CanLayout) -> Vec<CanDataFrame> {
+    let Some(m) = layout.rx.first() else { return Vec::new() };
+    let bad_dlc = if m.dlc == 0 { 1 } else { m.dlc as usize - 1 };
+    let in_dbc = |i: u32| layout.all_messages.iter().any(|a| a.0 == i && !a.1) || i == layout.tx.id;
+    let unknown = (0x700..0x7FF).rev().find(|&i| !in_dbc(i)).unwrap_or(0x7FF);
+    let mut out = Vec::new();
+    if let Some(i) = id(m.id, m.extended) {
+        out.extend(CanDataFrame::new(i, &[0x55; 8][..bad_dlc]));
+    }
+    out.extend(id(unknown, false).and_then(|i| CanDataFrame::new(i, &[0xAA; 8])));
+    if !m.extended {
+        out.extend(id(m.id, true).and_then(|i| CanDataFrame::new(i, &[0x55; 8][..m.dlc as usize])));
+    }
+    out
+}
+
+fn is_netdown(e: &std::io::Error) -> bool {
+    e.raw_os_error() == Some(libc::ENETDOWN)
 }
 
 /// Run the node until the duration ends or a signal comes.
@@ -101,6 +130,8 @@ pub fn run(a: &SimNodeArgs) -> anyhow::Result<()> {
     let tx_ids: Vec<Option<Id>> = layout.rx.iter().map(|m| id(m.id, m.extended)).collect();
     let cmd = &layout.tx;
     let sync_id = cfg.can.sync.then_some(cfg.can.sync_id);
+    let junk = if a.junk { junk_frames(&layout) } else { Vec::new() };
+    let mut down = false;
     let deadline = a.duration.map(|d| Instant::now() + Duration::from_secs_f64(d.max(0.0)));
     eprintln!(
         "rig sim-node: on {iface}, answering {} with {} (period {} ns)",
@@ -117,8 +148,18 @@ pub fn run(a: &SimNodeArgs) -> anyhow::Result<()> {
             Ok(f) => f,
             Err(e) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => continue,
             Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+            Err(e) if is_netdown(&e) => {
+                if !std::mem::replace(&mut down, true) {
+                    eprintln!("rig sim-node: {iface} is down; waiting for it");
+                }
+                std::thread::sleep(Duration::from_millis(10));
+                continue;
+            }
             Err(e) => return Err(anyhow!("reading from {iface}: {e}")),
         };
+        if std::mem::replace(&mut down, false) {
+            eprintln!("rig sim-node: {iface} is up again");
+        }
         let CanFrame::Data(f) = frame else { continue };
         let rx_ns = ts.socket.map_or_else(|| ns(SystemTime::now()), ns);
         let (fid, ext) = (f.raw_id(), f.is_extended());
@@ -146,6 +187,7 @@ pub fn run(a: &SimNodeArgs) -> anyhow::Result<()> {
         let s = rig.read().map_err(|e| anyhow!("sim: {e}"))?;
         let values = [s.a_base.value, s.a_mass.value, s.x_rel.value, s.force.value];
         let mut raws = [0i64; 4];
+        let mut lost = false;
         for (mi, m) in layout.rx.iter().enumerate() {
             let mut d = [0u8; 8];
             for (i, sig) in &m.targets {
@@ -156,7 +198,25 @@ pub fn run(a: &SimNodeArgs) -> anyhow::Result<()> {
             }
             let Some(tid) = tx_ids[mi] else { continue };
             let out = CanDataFrame::new(tid, &d[..m.dlc as usize]).ok_or_else(|| anyhow!("frame {}", m.name))?;
-            sock.write_frame(&out).with_context(|| format!("sending {} on {iface}", m.name))?;
+            match sock.write_frame(&out) {
+                Ok(()) => {}
+                // Went down between the SYNC and the answer: the answer is lost, the node waits.
+                Err(e) if is_netdown(&e) => lost = true,
+                Err(e) => return Err(anyhow!("sending {} on {iface}: {e}", m.name)),
+            }
+        }
+        let mut junk_sent = 0u32;
+        for f in junk.iter().filter(|_| !lost) {
+            match sock.write_frame(f) {
+                Ok(()) => junk_sent += 1,
+                Err(e) if is_netdown(&e) => {}
+                Err(e) => return Err(anyhow!("sending a --junk frame on {iface}: {e}")),
+            }
+        }
+        if lost {
+            cmd_frames = 0;
+            seq += 1;
+            continue;
         }
         let sent = ns(SystemTime::now());
         if let Some(w) = log.as_mut() {
@@ -174,7 +234,7 @@ pub fn run(a: &SimNodeArgs) -> anyhow::Result<()> {
                 }
             }
             line += &format!(
-                ",{cmd_frames},{},{:e},{}",
+                ",{cmd_frames},{},{:e},{},{junk_sent}",
                 cmd_raw.0,
                 held.current,
                 cmd_raw.1.map_or(String::new(), |r| r.to_string())

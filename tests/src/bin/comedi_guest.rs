@@ -6,14 +6,23 @@
 //!   first failure with `FAIL: ...`.
 //! - `comedi_guest set CHAN RAW`: write raw counts to AO channel CHAN (to feed an AI channel).
 //! - `comedi_guest get CHAN`: print the raw counts of AI channel CHAN.
+//! - `comedi_guest plant STOPFILE`: the simulated plant (sim_hal::SimRig, thesis test bed, MR damper,
+//!   ideal sensors) on the far side of the DAQ for a concurrent `rig run` (tests/qemu/comedi-loop.toml),
+//!   until STOPFILE exists; prints its truth (see [`plant`]).
+//! - `comedi_guest wait-change CHAN RAW`: wait until AI channel CHAN reads something other than RAW.
+//! - `comedi_guest detach`: COMEDI_DEVCONFIG with no config, which detaches the driver from the device
+//!   (as `comedi_config -r` does) while other processes hold it open: the device goes away under them.
 //!
 //! Guest wiring (AO n feeds AI n): AI 0 = load cell slot reading back the damper command (AO 0),
 //! AI 1..3 = a_base, a_mass, x_rel fed from AO 1..3, AO 4 = shaker drive (read back on AI 4).
 
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::path::PathBuf;
+use std::os::fd::AsRawFd;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::{Duration, Instant};
 
+use hal::comedi::uapi::{self, ComediInsn, ComediInsnlist};
 use hal::comedi::{AiSpec, AoSpec, Aref, ChannelRef, ComediDevice, ComediRig, ComediSpec, SubdeviceKind};
 use hal::{Command, HalError, Rig, SignalStatus};
 
@@ -225,14 +234,36 @@ fn no_alloc_and_timestamps(dev: &ComediDevice, rig: &mut ComediRig) -> Check {
     }
     let allocs = ALLOCS.load(Ordering::Relaxed) - before;
     ensure!(allocs == 0, "2000 read/write cycles allocated {allocs} times");
-    let now = {
-        let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-        // SAFETY: a valid timespec.
-        unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-        ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-    };
+    let now = now_ns();
     ensure!(now >= last && now - last < 1_000_000_000, "timestamps are CLOCK_MONOTONIC: last {last}, now {now}");
     println!("ok: 2000 read/write cycles, no allocation, CLOCK_MONOTONIC timestamps increasing");
+    Ok(())
+}
+
+fn now_ns() -> u64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: a valid timespec.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// The per-cycle cost of the control loop's COMEDI_INSNLIST (damper write + 4 reads, what
+/// `ComediRig::write` issues) over 2000 calls. TCG timing is not real hardware timing.
+fn insnlist_cost(rig: &mut ComediRig) -> Check {
+    let mut ns: Vec<u64> = Vec::with_capacity(2000);
+    for k in 0..2000u32 {
+        let t0 = now_ns();
+        rig.write(&Command { current: 0.0002 * (k % 2000) as f64, shaker: None }).map_err(|e| e.to_string())?;
+        ns.push(now_ns() - t0);
+    }
+    ns.sort_unstable();
+    let q = |p: f64| ns[((ns.len() - 1) as f64 * p).round() as usize] as f64 * 1e-3;
+    println!(
+        "ok: INSNLIST cost (1 AO write + 4 AI reads, 2000 calls, TCG guest): median {:.1} us, p99 {:.1} us, max {:.1} us",
+        q(0.5),
+        q(0.99),
+        q(1.0)
+    );
     Ok(())
 }
 
@@ -245,6 +276,133 @@ fn check() -> Check {
     command_arrives(&dev, &mut rig)?;
     rails(&dev, &mut rig)?;
     no_alloc_and_timestamps(&dev, &mut rig)?;
+    insnlist_cost(&mut rig)?;
+    Ok(())
+}
+
+/// One COMEDI_INSNLIST on `fd`: every write, then every read (raw counts into `reads`). comedi runs
+/// an ioctl under the device's mutex, so another process's list never sees half of this one.
+fn transfer(fd: i32, writes: &mut [(ChannelRef, u32)], reads: &mut [(ChannelRef, u32)]) -> Result<(), String> {
+    let mut insns: Vec<ComediInsn> = Vec::with_capacity(writes.len() + reads.len());
+    for (insn, list) in [(uapi::INSN_WRITE, &mut *writes), (uapi::INSN_READ, &mut *reads)] {
+        for (ch, word) in list.iter_mut() {
+            insns.push(ComediInsn {
+                insn,
+                n: 1,
+                data: word,
+                subdev: ch.subdevice,
+                chanspec: ch.chanspec(),
+                unused: [0; 3],
+            });
+        }
+    }
+    let mut list = ComediInsnlist { n_insns: insns.len() as u32, insns: insns.as_mut_ptr() };
+    // SAFETY: every instruction points at one live u32 of `writes` / `reads`; `insns` outlives the call.
+    let done = unsafe { uapi::insnlist(fd, &mut list) }.map_err(|e| format!("COMEDI_INSNLIST: {e}"))?;
+    ensure!(done as usize == insns.len(), "COMEDI_INSNLIST did {done} of {} instructions", insns.len());
+    Ok(())
+}
+
+/// Sensor update period of the plant, ns (5 daemon cycles at 200 Hz: every value is sampled).
+const PLANT_STEP_NS: u64 = 25_000_000;
+/// How often the plant polls the damper command, ns (5 polls per daemon cycle: every command is seen).
+const POLL_NS: u64 = 1_000_000;
+
+/// Raw counts of `volts` on +/-10 V, 16 bits, kept off the rails (a rail would be OutOfRange).
+fn encode10(volts: f64) -> u32 {
+    raw10(volts.clamp(-10.0, 10.0)).clamp(1, 0xfffe)
+}
+
+/// The plant for the closed loop with `rig run` (tests/qemu/comedi-loop.toml). Every [`PLANT_STEP_NS`]
+/// it writes the plant's sensor values as volts (100 mV/g, 33 V/m: the config's calibrations) to AO 1..3
+/// in one INSNLIST, which also reads the damper command (AO 0, read back on AI 0); in between it polls
+/// AI 0 every [`POLL_NS`], applies the command (0.04 A/V) and advances the plant one step with the
+/// command it read last. Prints `S step t_ns a_base a_mass x_rel raw1 raw2 raw3` (truth in SI, the raws
+/// written) per step and `D t_ns raw0` whenever the damper raw changes.
+fn plant(stop: &Path) -> Check {
+    use std::io::Write;
+    let cfg = sim_hal::SimConfig {
+        sensors: sim_hal::sensors::SensorsConfig::ideal(),
+        excitation: sim_hal::excitation::Excitation::Sine { amplitude_m: 0.01, freq_hz: 3.0 },
+        period_ns: PLANT_STEP_NS,
+        physics_step_ns: 250_000,
+        ..sim_hal::SimConfig::default()
+    };
+    let mut sim = sim_hal::SimRig::new(&cfg).map_err(|e| e.to_string())?;
+    let file = std::fs::OpenOptions::new().read(true).write(true).open(DEV).map_err(|e| e.to_string())?;
+    let fd = file.as_raw_fd();
+    let out = std::io::stdout();
+    let mut out = std::io::BufWriter::new(out.lock());
+    let mut amps = 0.0;
+    let mut last_raw = None;
+    let t0 = Instant::now();
+    let mut step = 0u64;
+    let mut next_step = 0u64;
+    let mut polls = 0u64;
+    loop {
+        let t = t0.elapsed().as_nanos() as u64;
+        let mut reads = [(ch(0, 0, 0), 0u32)];
+        if t >= next_step {
+            let s = sim.read().map_err(|e| e.to_string())?;
+            let v = [s.a_base.value * ACCEL_V_PER_MPS2, s.a_mass.value * ACCEL_V_PER_MPS2, s.x_rel.value / POT_M_PER_V];
+            let mut writes =
+                [(ch(1, 1, 0), encode10(v[0])), (ch(1, 2, 0), encode10(v[1])), (ch(1, 3, 0), encode10(v[2]))];
+            transfer(fd, &mut writes, &mut reads)?;
+            let _ = writeln!(
+                out,
+                "S {step} {} {:e} {:e} {:e} {} {} {}",
+                now_ns(),
+                s.a_base.value,
+                s.a_mass.value,
+                s.x_rel.value,
+                writes[0].1,
+                writes[1].1,
+                writes[2].1
+            );
+            // Advance with the command in force now; the next step's sensors show its effect.
+            sim.write(&Command { current: amps, shaker: None }).map_err(|e| e.to_string())?;
+            step += 1;
+            next_step += PLANT_STEP_NS;
+        } else {
+            transfer(fd, &mut [], &mut reads)?;
+        }
+        polls += 1;
+        let raw = reads[0].1;
+        if last_raw != Some(raw) {
+            last_raw = Some(raw);
+            amps = (-10.0 + 20.0 * raw as f64 / 65535.0) * GAIN_A_PER_V;
+            let _ = writeln!(out, "D {} {raw}", now_ns());
+        }
+        if polls.is_multiple_of(50) && stop.exists() {
+            break;
+        }
+        ensure!(t < 60_000_000_000, "plant: no stop file {} after 60 s", stop.display());
+        std::thread::sleep(Duration::from_nanos(POLL_NS));
+    }
+    let _ = writeln!(out, "plant: {step} steps, {polls} polls, {:.1} s", t0.elapsed().as_secs_f64());
+    Ok(())
+}
+
+/// Detach the driver from the device: COMEDI_DEVCONFIG with a NULL config (root only). Open file
+/// descriptors stay valid, but every later ioctl on them fails with ENODEV.
+fn detach() -> Check {
+    let file = std::fs::OpenOptions::new().read(true).write(true).open(DEV).map_err(|e| e.to_string())?;
+    // _IOW('d', 0, struct comedi_devconfig): 20-byte board name + 32 ints = 148 bytes.
+    const COMEDI_DEVCONFIG: libc::c_ulong = (1 << 30) | (148 << 16) | (0x64 << 8);
+    // SAFETY: a NULL argument is the documented "unconfigure" form of this ioctl.
+    let r = unsafe { libc::ioctl(file.as_raw_fd(), COMEDI_DEVCONFIG as _, std::ptr::null_mut::<libc::c_void>()) };
+    ensure!(r == 0, "COMEDI_DEVCONFIG(NULL) failed: {}", std::io::Error::last_os_error());
+    println!("ok: {DEV} detached (COMEDI_DEVCONFIG with no config)");
+    Ok(())
+}
+
+fn wait_change(chan: u32, raw: u32) -> Check {
+    let dev = ComediDevice::open(Path::new(DEV)).map_err(|e| e.to_string())?;
+    let t0 = Instant::now();
+    while dev.read_raw(&ch(0, chan, 0)).map_err(|e| e.to_string())? == raw {
+        ensure!(t0.elapsed() < Duration::from_secs(30), "AI {chan} still reads {raw} after 30 s");
+        std::thread::sleep(Duration::from_millis(5));
+    }
     Ok(())
 }
 
@@ -262,7 +420,13 @@ fn main() {
             .and_then(|d| d.read_raw(&ch(0, num(1), 0)))
             .map(|r| println!("{r}"))
             .map_err(|e| e.to_string()),
-        _ => Err("usage: comedi_guest check | set CHAN RAW | get CHAN".into()),
+        Some("plant") => plant(Path::new(args.get(1).map_or("/tmp/plant.stop", String::as_str))),
+        Some("wait-change") => wait_change(num(1), num(2)),
+        Some("detach") => detach(),
+        _ => {
+            Err("usage: comedi_guest check | set CHAN RAW | get CHAN | plant STOPFILE | wait-change CHAN RAW | detach"
+                .into())
+        }
     };
     if let Err(e) = result {
         println!("FAIL: {e}");

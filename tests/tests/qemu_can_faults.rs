@@ -1,0 +1,302 @@
+//! CAN fault cases over the real kernel CAN stack of a QEMU guest (the harness of tests/src/qemu.rs,
+//! the setup of qemu_can.rs): one daemon run of 7 s at 100 Hz against `rig sim-node --junk` on vcan0,
+//! during which the guest script
+//! 1. stops the node (SIGTERM) once it has answered 150 SYNCs, and starts a new one 0.5 s later;
+//! 2. sends junk all along: after each answer the node sends a wrong-DLC frame of the data message's id
+//!    and two frames of unknown ids (a standard id the DBC lacks, the data id as an extended id);
+//! 3. sets vcan0 down once the new node has answered 200 SYNCs, and up again 0.5 s later.
+//!
+//! Checked on the daemon's MCAP log, its run summary and the nodes' CSV logs, all returned to the host:
+//! signals go Stale no later than their limit and the loop is fail-safe (bad-sample) within the limit
+//! plus one cycle of the last answer; the estimator re-settles and the law drives again after the node
+//! returns; every fresh sample is bit for bit a frame a node sent (the junk changed nothing) and the
+//! summary counts the junk; the downed interface is a logged HAL error (ENETDOWN) with the loop
+//! fail-safe, and the loop recovers by itself when the interface is up again.
+
+use std::path::{Path, PathBuf};
+
+use hal::can::{CanConfig, CanLayout};
+use hal::SignalStatus;
+use rig_daemon::log::read_states;
+use rig_daemon::safety::FailCause;
+use rig_tests::qemu::QemuGuest;
+
+const PERIOD_NS: u64 = 10_000_000;
+const STALE_NS: u64 = 15_000_000;
+
+const CONFIG: &str = r#"
+[backend]
+kind = "can"
+
+[can]
+interface = "vcan0"
+dbc = "config/can/rig-sensor-node.dbc"
+period_ns = 10000000
+sync = true
+stale_after_ns = 15000000
+counters = { SensorNode_Data = "Counter" }
+
+[can.signals]
+a_base = { message = "SensorNode_Data", signal = "BaseAccel" }
+a_mass = { message = "SensorNode_Data", signal = "MassAccel" }
+x_rel = { message = "SensorNode_Data", signal = "RelDisp" }
+
+[can.command]
+message = "Rig_Command"
+current = "DamperCurrent"
+shaker = "ShakerDrive"
+
+[sim.excitation]
+kind = "sine"
+amplitude_m = 0.002
+freq_hz = 8.0
+
+[rt]
+duration_s = 7
+cpu_dma_latency = false
+
+[log]
+dir = "/tmp/logs"
+"#;
+
+const SCRIPT: &str = r#"
+set -e
+ip link add dev vcan0 type vcan
+ip link set vcan0 up
+cd /work
+# Wait until FILE has N lines (the node's CSV is buffered: lines appear in blocks).
+lines() { n=0; while [ "$(wc -l < $1 2>/dev/null || echo 0)" -lt $2 ] && [ $n -lt 400 ]; do sleep 0.05; n=$((n+1)); done; }
+rig sim-node --config c.toml --junk --log /tmp/node1.csv 2>/tmp/node1.err &
+N1=$!
+lines /tmp/node1.csv 1
+set +e
+rig run --config c.toml > /tmp/run.txt 2>&1 &
+RUN=$!
+lines /tmp/node1.csv 150
+kill $N1; wait $N1
+sleep 0.5
+rig sim-node --config c.toml --junk --log /tmp/node2.csv 2>/tmp/node2.err &
+N2=$!
+lines /tmp/node2.csv 200
+ip link set vcan0 down
+sleep 0.5
+ip link set vcan0 up
+wait $RUN
+rc=$?
+kill $N2; wait $N2
+cat /tmp/run.txt /tmp/node1.err /tmp/node2.err
+echo "BEGIN mcap"; base64 /tmp/logs/*.mcap; echo "END mcap"
+echo "BEGIN node1"; cat /tmp/node1.csv; echo "END node1"
+echo "BEGIN node2"; cat /tmp/node2.csv; echo "END node2"
+exit $rc
+"#;
+
+fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("workspace root").to_path_buf()
+}
+
+/// The `rig` binary of this build (`cargo build -p rig-daemon --bin rig`).
+fn rig_binary() -> PathBuf {
+    let exe = std::env::current_exe().expect("test binary path");
+    let dir = exe.parent().and_then(Path::parent).expect("target/<profile>");
+    let rig = dir.join("rig");
+    assert!(rig.exists(), "{} is missing: build it first with `cargo build -p rig-daemon --bin rig`", rig.display());
+    rig
+}
+
+fn base64_decode(text: &str) -> Vec<u8> {
+    let val = |c: u8| match c {
+        b'A'..=b'Z' => Some(c - b'A'),
+        b'a'..=b'z' => Some(c - b'a' + 26),
+        b'0'..=b'9' => Some(c - b'0' + 52),
+        b'+' => Some(62),
+        b'/' => Some(63),
+        _ => None,
+    };
+    let (mut out, mut acc, mut bits) = (Vec::new(), 0u32, 0);
+    for v in text.bytes().filter_map(val) {
+        acc = (acc << 6) | u32::from(v);
+        bits += 6;
+        if bits >= 8 {
+            bits -= 8;
+            out.push((acc >> bits) as u8);
+        }
+    }
+    out
+}
+
+/// One answer of a node: raw values sent and the junk frames that followed it.
+#[derive(Debug, Clone, Copy)]
+struct Answer {
+    raw: [i64; 3],
+    junk: u64,
+}
+
+fn answers(csv: &str) -> Vec<Answer> {
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().expect("node log header").split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap_or_else(|| panic!("no column {name}"));
+    let c = [col("a_base_raw"), col("a_mass_raw"), col("x_rel_raw"), col("junk_frames")];
+    lines
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            let i = |k: usize| f[c[k]].parse::<i64>().unwrap_or_else(|e| panic!("{l}: {e}"));
+            Answer { raw: [i(0), i(1), i(2)], junk: i(3) as u64 }
+        })
+        .collect()
+}
+
+/// The number after `label` in `text` (e.g. "7 wrong DLC" with label " wrong DLC" -> 7).
+fn count_before(text: &str, label: &str) -> u64 {
+    let at = text.find(label).unwrap_or_else(|| panic!("no `{label}` in the summary:\n{text}"));
+    let digits: String = text[..at].chars().rev().take_while(char::is_ascii_digit).collect();
+    digits.chars().rev().collect::<String>().parse().unwrap_or_else(|_| panic!("no count before `{label}`"))
+}
+
+#[test]
+fn can_faults_node_loss_junk_frames_and_interface_down() {
+    let dir = std::env::temp_dir().join(format!("rig-qemu-can-faults-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let cfg_path = dir.join("c.toml");
+    std::fs::write(&cfg_path, CONFIG).unwrap();
+    let dbc = workspace().join("config/can/rig-sensor-node.dbc");
+    let guest = QemuGuest::new()
+        .modules(&["vcan", "can-raw"])
+        .binary(rig_binary())
+        .file(&cfg_path, "/work/c.toml")
+        .file(&dbc, "/work/config/can/rig-sensor-node.dbc")
+        .memory_mb(512)
+        .script(SCRIPT);
+    let Some(out) = guest.run_or_skip(240) else { return };
+    if let Some(p) = std::env::var_os("RIG_QEMU_DUMP") {
+        std::fs::write(p, &out.serial).unwrap();
+    }
+    out.assert_passed();
+    let _ = std::fs::remove_dir_all(&dir);
+
+    let mut can: CanConfig = toml::from_str::<toml::Table>(CONFIG).unwrap()["can"].clone().try_into().unwrap();
+    can.dbc = dbc;
+    let layout = CanLayout::new(&can, &hal::can::layout::load_dbc(&can.dbc).unwrap()).unwrap();
+    let sig: Vec<_> = (0..3).map(|i| layout.signal(i).unwrap().clone()).collect();
+    let decode = |a: &Answer| [0, 1, 2].map(|s| sig[s].raw_to_si(a.raw[s]));
+
+    let node1 = answers(&out.section("node1").expect("node1 section"));
+    let node2 = answers(&out.section("node2").expect("node2 section"));
+    let mcap = base64_decode(&out.section("mcap").expect("mcap section"));
+    let log_path = std::env::temp_dir().join(format!("rig-qemu-can-faults-{}.mcap", std::process::id()));
+    std::fs::write(&log_path, &mcap).unwrap();
+    let log = read_states(&log_path).expect("the daemon's log reads");
+    let _ = std::fs::remove_file(&log_path);
+    let recs = &log.records;
+    let timing: std::collections::HashMap<u64, _> = log.timings.iter().map(|t| (t.cycle, *t)).collect();
+    // A failed read logs a default sample whose statuses say Fresh: `read_failed` tells them apart.
+    let fresh = |i: usize| !recs[i].read_failed && recs[i].status[..3].iter().all(|s| *s == SignalStatus::Fresh);
+    let values = |i: usize| [recs[i].a_base, recs[i].a_mass, recs[i].x_rel];
+    let same = |v: [f64; 3], w: [f64; 3]| (0..3).all(|s| v[s].to_bits() == w[s].to_bits());
+    assert!(recs.len() >= 500, "{} cycles logged", recs.len());
+
+    // Junk: every fresh sample is, bit for bit, a frame a node sent, in order (node 1 then node 2).
+    let sent: Vec<[f64; 3]> = node1.iter().chain(&node2).map(decode).collect();
+    let mut next = 0usize;
+    let mut from_node2 = None;
+    for i in (0..recs.len()).filter(|&i| fresh(i)) {
+        let j = (next..sent.len()).find(|&j| same(values(i), sent[j])).unwrap_or_else(|| {
+            panic!("cycle {i}: logged {:?} ({:?}) is no frame a node sent after answer {next}", values(i), recs[i])
+        });
+        if j >= node1.len() && from_node2.is_none() {
+            from_node2 = Some(i);
+        }
+        next = j + 1;
+    }
+    let summary = out.serial.lines().find(|l| l.trim_start().starts_with("can ")).expect("the summary's can line");
+    let (bad_dlc, unknown, ids) =
+        (count_before(summary, " wrong DLC"), count_before(summary, " of unknown ids"), count_before(summary, " ids)"));
+    let junk_sent: u64 = node1.iter().chain(&node2).map(|a| a.junk).sum();
+    let junk_answers = node1.iter().chain(&node2).filter(|a| a.junk > 0).count() as u64;
+    assert_eq!(junk_sent, 3 * junk_answers, "three junk frames after each answer");
+    // The answers to the last SYNC (sent by the final fail-safe write) and the one being read as the
+    // loop stopped may not have been taken in.
+    assert!(
+        bad_dlc + 2 >= junk_answers && bad_dlc <= junk_answers,
+        "{bad_dlc} wrong-DLC frames counted of {junk_answers}"
+    );
+    assert!(
+        unknown + 4 >= 2 * junk_answers && unknown <= 2 * junk_answers,
+        "{unknown} unknown-id frames of {}",
+        2 * junk_answers
+    );
+    assert_eq!(ids, 2, "two unknown ids: {summary}");
+
+    // Node loss: the last answer of node 1, then stale, fail-safe bad-sample, within the limit + 1 cycle.
+    let last1 = decode(node1.last().expect("node 1 answered"));
+    let i1 = (0..recs.len()).find(|&i| fresh(i) && same(values(i), last1)).expect("node 1's last answer was read");
+    let i2 = from_node2.expect("node 2's answers were read");
+    let t_last = recs[i1].t_ns;
+    let first_bad = i1 + 1;
+    assert!(i2 > first_bad + 20, "the node was away for {} cycles", i2 - first_bad);
+    let woke = |i: usize| timing[&recs[i].cycle].woke_ns;
+    assert_eq!(recs[first_bad].fail_safe, Some(FailCause::BadSample), "cycle after node 1's last answer");
+    let detect_ns = woke(first_bad) - t_last;
+    assert!(detect_ns <= STALE_NS + PERIOD_NS, "fail-safe {} ms after the last answer", detect_ns / 1_000_000);
+    for (i, r) in recs.iter().enumerate().take(i2).skip(first_bad) {
+        assert!(r.status[..3].iter().all(|s| *s == SignalStatus::Stale), "cycle {i}: {:?}", r.status);
+        assert_eq!(r.fail_safe, Some(FailCause::BadSample), "cycle {i}");
+        assert_eq!(r.current_a, 0.0, "cycle {i}: the fail-safe current");
+    }
+    // Fresh never means older than the limit (1 ms for the clock conversion).
+    for i in (0..recs.len()).filter(|&i| fresh(i)) {
+        assert!(woke(i).saturating_sub(recs[i].t_ns) <= STALE_NS + 1_000_000, "cycle {i} fresh but old");
+    }
+    let ev =
+        |text: &str, from: u64| log.events.iter().find(|e| e.cycle >= from && e.text.contains(text)).map(|e| e.cycle);
+    assert_eq!(ev("fail-safe: bad-sample", recs[first_bad].cycle), Some(recs[first_bad].cycle), "{:?}", log.events);
+    // Recovery: settling, then the law.
+    let settle_end = (i2..recs.len()).find(|&i| recs[i].fail_safe.is_none()).expect("the law came back after node 2");
+    assert!(recs[i2..settle_end].iter().all(|r| r.fail_safe.is_some() && r.current_a == 0.0));
+    assert!(
+        recs[i2..settle_end].iter().any(|r| r.fail_safe == Some(FailCause::EstimatorSettling)),
+        "the estimator re-settled"
+    );
+    let settle_s = (recs[settle_end].t_ns - recs[i2].t_ns) as f64 * 1e-9;
+    assert!(settle_s >= 0.7, "re-settled in {settle_s} s (estimator.settle_s 0.75)");
+    assert!(ev("fail-safe left", recs[i2].cycle).is_some());
+
+    // Interface down: HAL errors naming it, fail-safe throughout, and recovery once it is up.
+    let down = log
+        .events
+        .iter()
+        .filter(|e| e.text.starts_with("hal error:"))
+        .map(|e| (e.cycle, e.text.clone()))
+        .collect::<Vec<_>>();
+    let (c_down, text) = down.first().cloned().expect("HAL errors while vcan0 was down");
+    assert!(c_down > recs[settle_end].cycle, "the link went down after the recovery");
+    assert!(text.contains("vcan0") && text.contains("ENETDOWN"), "{text}");
+    let c_up = down.last().unwrap().0;
+    let k_down = recs.iter().position(|r| r.cycle == c_down).expect("the cycle of the first HAL error");
+    let k_up = recs.iter().position(|r| r.cycle == c_up).expect("the cycle of the last HAL error");
+    assert!(recs[settle_end..k_down].iter().any(|r| r.current_a > 0.0), "the law drove before the link went down");
+    assert_eq!(recs[k_down].fail_safe, Some(FailCause::HalError), "the cycle the interface went down");
+    assert!(recs[k_down..=k_up].iter().all(|r| r.fail_safe.is_some() && r.current_a == 0.0), "fail-safe while down");
+    assert_eq!(ev("fail-safe: hal-error", c_down), Some(c_down));
+    let back = (k_up + 1..recs.len()).find(|&i| fresh(i)).expect("fresh samples once vcan0 is up");
+    let law = (back..recs.len()).find(|&i| recs[i].fail_safe.is_none()).expect("the law drives again after vcan0 up");
+    assert!(recs[law..].iter().any(|r| r.current_a > 0.0));
+    let ms = |a: usize, b: usize| (woke(b) - woke(a)) as f64 * 1e-6;
+    println!(
+        "CAN faults: {} cycles. Node loss: fail-safe {:.1} ms after the last answer ({} stale cycles), node 2 read \
+         {:.0} ms later, law back after {settle_s:.2} s of settling. Junk: {junk_answers} answers each followed by 3 \
+         junk frames; counted {bad_dlc} wrong DLC, {unknown} unknown-id frames ({ids} ids). Interface down: {} HAL \
+         errors over {} cycles ({text}); first fresh sample {:.0} ms after the last error, law back {:.0} ms after it. \
+         Guest run {:.1} s",
+        recs.len(),
+        detect_ns as f64 * 1e-6,
+        i2 - first_bad,
+        ms(i1, i2),
+        down.len(),
+        k_up - k_down + 1,
+        ms(k_up, back),
+        ms(k_up, law),
+        out.elapsed.as_secs_f64()
+    );
+}
