@@ -162,6 +162,14 @@ impl Backend {
         }
     }
 
+    /// The CAN backend's frame and error counts (`None` for the other backends).
+    pub fn can_counters(&self) -> Option<hal::can::CanCounters> {
+        match self {
+            Backend::Can(c) => Some(c.rig().counters()),
+            Backend::Sim(_) | Backend::Comedi(_) => None,
+        }
+    }
+
     /// The last command written (the fail-safe current before the first write), A.
     pub fn last_command_a(&self) -> f64 {
         match self {

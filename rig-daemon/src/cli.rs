@@ -36,6 +36,9 @@ pub enum Command {
     /// Feed a log's samples through the cycle again: with the logged law every command must come out
     /// bit for bit the same (exit 1 if not); with --law / --set, what another law would have commanded.
     Replay(ReplayArgs),
+    /// Talk to a running daemon's control socket: status, watch, set-law, set-param, fail-safe,
+    /// clear-fail-safe, shutdown (docs/control.md). Exit 1 when the daemon refuses the request.
+    Ctl(CtlArgs),
     /// Run an experiment plan on the simulated rig in lockstep (no sleeping), logging it to MCAP as
     /// `rig run --experiment` would.
     Sim(SimArgs),
@@ -71,6 +74,22 @@ pub struct RunArgs {
     /// --duration stops it earlier.
     #[arg(long)]
     pub experiment: Option<PathBuf>,
+}
+
+/// `rig ctl` options.
+#[derive(Debug, Args)]
+#[command(allow_negative_numbers = true)]
+pub struct CtlArgs {
+    /// The daemon's control socket.
+    #[arg(long, default_value = "/run/rig/control.sock")]
+    pub socket: PathBuf,
+    /// Print the raw JSON reply.
+    #[arg(long)]
+    pub json: bool,
+    /// status, watch, set-law LAW [k=v ...], set-param k=v, fail-safe, clear-fail-safe, shutdown.
+    pub command: String,
+    /// The command's arguments.
+    pub args: Vec<String>,
 }
 
 /// `rig replay` options.

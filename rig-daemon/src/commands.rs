@@ -5,7 +5,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use crate::cli::{CheckConfigArgs, Cli, Command, PredictArgs, ReplayArgs, RunArgs, SimArgs, SweepArgs};
+use crate::cli::{CheckConfigArgs, Cli, Command, CtlArgs, PredictArgs, ReplayArgs, RunArgs, SimArgs, SweepArgs};
 
 /// Run the parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
@@ -22,6 +22,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::DaqCheck(a) => crate::daq_check::run(&a),
         Command::Sim(a) => sim(&a),
         Command::Replay(a) => replay(&a),
+        Command::Ctl(a) => ctl(&a),
     }
 }
 
@@ -158,6 +159,31 @@ fn replay(a: &ReplayArgs) -> anyhow::Result<()> {
         std::fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))?;
     }
     if rep.law.is_none() && !rep.all_identical() {
+        std::process::exit(1);
+    }
+    Ok(())
+}
+
+/// `rig ctl`: one request, or a live status line for `watch`.
+fn ctl(a: &CtlArgs) -> anyhow::Result<()> {
+    use crate::control::client;
+    let req = client::build(&a.command, &a.args)?;
+    let show = |r: &serde_json::Value| if a.json { r.to_string() } else { client::human(r) };
+    if a.command == "watch" {
+        loop {
+            let r = client::request(&a.socket, &req)?;
+            print!("\r{}\x1b[K", show(&r));
+            std::io::Write::flush(&mut std::io::stdout())?;
+            if r["state"] == "done" {
+                println!();
+                return Ok(());
+            }
+            std::thread::sleep(std::time::Duration::from_millis(500));
+        }
+    }
+    let r = client::request(&a.socket, &req)?;
+    println!("{}", show(&r));
+    if r["ok"] != true {
         std::process::exit(1);
     }
     Ok(())

@@ -239,6 +239,8 @@ pub struct DaemonConfig {
     pub overrun: OverrunConfig,
     /// `[hal]`: what the loop does when the HAL keeps failing.
     pub hal: HalPolicyConfig,
+    /// `[control]`: the operator's control socket (docs/control.md).
+    pub control: crate::control::ControlConfig,
     /// `[log]`: the MCAP logger.
     pub log: LogConfig,
     /// `[test]`: test hooks (sim only).
@@ -271,6 +273,7 @@ impl DaemonConfig {
     pub fn build(&self) -> Result<(Backend, Cycle), ConfigError> {
         self.check_rt()?;
         self.check_overrun()?;
+        self.check_control()?;
         self.check_log()?;
         self.check_test()?;
         let backend = Backend::new(self)?;
@@ -363,6 +366,10 @@ impl DaemonConfig {
             ));
         }
         Ok(())
+    }
+
+    fn check_control(&self) -> Result<(), ConfigError> {
+        self.control.validate().map_err(|e| ConfigError::field("control", "", e.to_string()))
     }
 
     fn check_overrun(&self) -> Result<(), ConfigError> {

@@ -41,6 +41,10 @@ pub struct PlausibilityConfig {
     pub x_rel_abs_max_m: f64,
     /// Largest change of x_rel from one sample to the next, m.
     pub x_rel_step_max_m: f64,
+    /// A signal repeating the bit-identical value for more than this many samples is stuck (a live,
+    /// noisy sensor through a DAQ never does that for long); 0 = off. Off by default: a rig at rest with
+    /// exact (simulated) sensors repeats its values legitimately.
+    pub stuck_max_samples: u32,
 }
 
 impl PlausibilityConfig {
@@ -50,6 +54,7 @@ impl PlausibilityConfig {
             ("plausibility.accel_step_max_mps2", self.accel_step_max_mps2),
             ("plausibility.x_rel_abs_max_m", self.x_rel_abs_max_m),
             ("plausibility.x_rel_step_max_m", self.x_rel_step_max_m),
+            ("plausibility.stuck_max_samples", f64::from(self.stuck_max_samples)),
         ] {
             controllers::error::check_range(name, v, 0.0, f64::MAX)?;
         }
@@ -61,6 +66,7 @@ impl PlausibilityConfig {
             || self.accel_step_max_mps2 > 0.0
             || self.x_rel_abs_max_m > 0.0
             || self.x_rel_step_max_m > 0.0
+            || self.stuck_max_samples > 0
     }
 
     /// True when `s` is within every limit (against the previous accepted values `prev`).
@@ -148,6 +154,8 @@ pub struct Cycle {
     plausibility: PlausibilityConfig,
     /// The last sample that passed the plausibility check (a_base, a_mass, x_rel).
     last_plausible: Option<[f64; 3]>,
+    /// Per signal (a_base, a_mass, x_rel): its last value and how many samples in a row repeated it.
+    repeats: [(u64, u32); 3],
     /// Samples rejected as implausible so far.
     implausible: u64,
 }
@@ -175,6 +183,7 @@ impl Cycle {
             signs: cfg.signs,
             plausibility: cfg.plausibility,
             last_plausible: None,
+            repeats: [(0, 0); 3],
             implausible: 0,
         })
     }
@@ -198,6 +207,18 @@ impl Cycle {
     /// The current map in force.
     pub fn current_map(&self) -> &CurrentMap {
         &self.map
+    }
+
+    /// The plausibility check, with the stuck-signal counters (updated for every usable sample).
+    fn plausible(&mut self, s: &Sample) -> bool {
+        let mut stuck = false;
+        let max = self.plausibility.stuck_max_samples;
+        for (slot, v) in self.repeats.iter_mut().zip([s.a_base.value, s.a_mass.value, s.x_rel.value]) {
+            let bits = v.to_bits();
+            *slot = if slot.0 == bits { (bits, slot.1.saturating_add(1)) } else { (bits, 0) };
+            stuck |= max > 0 && slot.1 >= max;
+        }
+        !stuck && self.plausibility.ok(s, self.last_plausible)
     }
 
     /// Samples rejected by the plausibility check so far.
@@ -232,7 +253,7 @@ impl Cycle {
                 // A gap in the data invalidates the filters' memory: re-settle before trusting them.
                 self.estimator.reset();
             }
-            Some(s) if self.plausibility.enabled() && !self.plausibility.ok(s, self.last_plausible) => {
+            Some(s) if self.plausibility.enabled() && !self.plausible(s) => {
                 self.implausible += 1;
                 fault = fault.or(Some(FailCause::Implausible));
                 self.estimator.reset();

@@ -70,6 +70,15 @@ pub enum EventKind {
         /// True at the start.
         start: bool,
     },
+    /// A request on the control socket, accepted or refused.
+    Operator {
+        /// The client's uid (SO_PEERCRED; u32::MAX if unknown).
+        uid: u32,
+        /// What was asked, e.g. `set-law`.
+        op: &'static str,
+        /// Whether it was accepted.
+        accepted: bool,
+    },
     /// The HAL failed this many cycles in a row: the HAL error policy stops the run.
     HalErrorStop {
         /// Consecutive failed cycles.
@@ -97,6 +106,8 @@ impl EventKind {
             EventKind::OverrunStop { .. } | EventKind::HalErrorStop { .. } => Level::Fatal,
             EventKind::Fault { start: true, .. } => Level::Warning,
             EventKind::Fault { start: false, .. } => Level::Info,
+            EventKind::Operator { accepted: true, .. } => Level::Info,
+            EventKind::Operator { accepted: false, .. } => Level::Warning,
         }
     }
 }

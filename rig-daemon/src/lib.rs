@@ -11,6 +11,7 @@ pub mod comedi_backend;
 pub mod comedi_config;
 pub mod commands;
 pub mod config;
+pub mod control;
 pub mod cycle;
 pub mod daq_check;
 pub mod events;

@@ -2,7 +2,7 @@
 //! channel; lockstep runs hand it to analysis). `Copy`, no heap: it can cross threads without allocating.
 
 use controllers::{Branch, States};
-use hal::{Sample, SignalStatus};
+use hal::{Sample, Signal, SignalStatus};
 
 use crate::cycle::CycleOutput;
 use crate::safety::FailCause;
@@ -54,7 +54,10 @@ impl Record {
         out: &CycleOutput,
         external_fault: Option<FailCause>,
     ) -> Record {
-        let s = sample.copied().unwrap_or_default();
+        // A failed read has no sample: zero values, every signal Missing (not the default Fresh).
+        let missing = Signal::missing();
+        let none = Sample { t_ns: 0, a_base: missing, a_mass: missing, x_rel: missing, force: missing };
+        let s = sample.copied().unwrap_or(none);
         Record {
             cycle: k,
             t_ns: s.t_ns,

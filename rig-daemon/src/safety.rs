@@ -57,6 +57,20 @@ pub enum FailCause {
 }
 
 impl FailCause {
+    /// The cause with this discriminant (`FailCause as u8`).
+    pub fn from_u8(v: u8) -> Option<FailCause> {
+        Some(match v {
+            1 => FailCause::BadSample,
+            2 => FailCause::EstimatorSettling,
+            3 => FailCause::HalError,
+            4 => FailCause::Overrun,
+            5 => FailCause::Operator,
+            6 => FailCause::BadDemand,
+            7 => FailCause::Implausible,
+            _ => return None,
+        })
+    }
+
     /// Short name for logs.
     pub fn name(self) -> &'static str {
         match self {

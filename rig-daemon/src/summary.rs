@@ -215,6 +215,8 @@ pub struct Summary {
     pub log: LogSummary,
     /// Memory and CPU.
     pub resources: Resources,
+    /// The CAN backend's frame and error counts (`None` on other backends).
+    pub can: Option<hal::can::CanCounters>,
 }
 
 const CAUSES: [FailCause; 7] = [
@@ -239,6 +241,8 @@ fn events_map(e: &EventCounts) -> BTreeMap<String, u64> {
         ("log_drops", e.log_drops),
         ("law_changed", e.law_changed),
         ("stopping", e.stopping),
+        ("injected_faults", e.faults),
+        ("hal_error_stop", e.hal_stop),
     ]
     .into_iter()
     .map(|(k, v)| (k.to_string(), v))
@@ -334,6 +338,7 @@ impl Summary {
                 rss_peak_kib: cx.resources.rss_peak_kib.max(cx.resources.rss_start_kib).max(cx.resources.rss_end_kib),
                 ..cx.resources
             },
+            can: r.can,
         }
     }
 
@@ -411,6 +416,21 @@ impl Summary {
             self.fail_safe_a,
             if self.final_write_ok { "" } else { ", final write FAILED" }
         );
+        if let Some(c) = &self.can {
+            let _ = writeln!(
+                t,
+                "  can         {} frames; ignored: {} wrong DLC, {} of unknown ids ({} ids); {} counter gaps; \
+                 {} error frames ({} bus-off), {} refused transmits",
+                c.frames,
+                c.bad_dlc,
+                c.unknown_frames,
+                c.unknown_ids,
+                c.counter_gaps,
+                c.error_frames,
+                c.bus_off,
+                c.tx_refused
+            );
+        }
         let l = &self.log;
         if l.enabled {
             let _ = writeln!(

@@ -190,3 +190,20 @@ fn drift_stuck_and_delay_stay_bounded_and_are_logged() {
         assert_eq!(events(&log, s), 2, "{s}");
     }
 }
+
+#[test]
+fn a_stuck_sensor_is_caught_by_the_stuck_detector_when_configured() {
+    let faults = "[[sim.faults]]\nat_s = 3.0\nduration_s = 0.3\nkind = \"stuck\"\nsignal = \"a-mass\"\n";
+    let checked = "[cycle.plausibility]\nstuck_max_samples = 20\n";
+    let log = sim(&temp_dir("stuck"), 5.0, &format!("{faults}{checked}"));
+    always(&log);
+    // The fault repeats the value of the cycle before it: the 20th repeat is 19 cycles into the fault.
+    let (c0, c1) = (cycle(3.0), cycle(3.3));
+    for r in log.records.iter().filter(|r| (c0..c0 + 19).contains(&r.cycle)) {
+        assert_eq!(r.fail_safe, None, "cycle {}: not yet stuck long enough", r.cycle);
+    }
+    fail_safe_over(&log, c0 + 19, c1, FailCause::Implausible, 0.01);
+    assert!(events(&log, "fail-safe: implausible") >= 1);
+    let o = rig(&["replay", log.path.to_str().unwrap()]);
+    assert!(o.status.success() && text(&o).contains("bit-identical"), "{}", text(&o));
+}

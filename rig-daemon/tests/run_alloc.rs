@@ -114,7 +114,8 @@ fn the_rt_loop_does_not_allocate_after_warm_up() {
         };
         let (setup, _guard) = os::setup(&request);
         println!("RT setup: {}", setup.line(OnRefused::BestEffort).unwrap_or_else(|| "granted".into()));
-        let r = run_loop(&mut backend, &mut cycle, &loop_cfg, &sink, &thread_shared, Some(hook), Some(&mut schedule));
+        let r =
+            run_loop(&mut backend, &mut cycle, &loop_cfg, &sink, &thread_shared, Some(hook), Some(&mut schedule), None);
         assert_eq!(schedule.applied(), schedule.len(), "every step was applied");
         r
     })

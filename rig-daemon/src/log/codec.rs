@@ -290,6 +290,8 @@ pub fn event_text(kind: &EventKind) -> String {
         EventKind::Fault { index, kind, signal, start: false } => {
             format!("injected fault {index} ends: {kind} on {signal}")
         }
+        EventKind::Operator { uid, op, accepted: true } => format!("operator uid {uid}: {op} accepted"),
+        EventKind::Operator { uid, op, accepted: false } => format!("operator uid {uid}: {op} refused"),
         EventKind::HalErrorStop { consecutive } => {
             format!("hal error policy: stopping after {consecutive} consecutive failed cycles")
         }

@@ -115,6 +115,9 @@ pub fn run(opts: &RunOptions) -> anyhow::Result<Outcome> {
         realtime: false,
     };
     let (setup_tx, setup_rx) = crossbeam_channel::bounded::<Report>(1);
+    // Operator law changes: validated by the control thread, taken by the RT loop with try_recv.
+    let (law_tx, law_rx) = crossbeam_channel::bounded::<controllers::LawKind>(8);
+    let initial_law = *cycle.law().kind();
     let (go_tx, go_rx) = crossbeam_channel::bounded::<Option<LogSink>>(1);
     let thread_shared = Arc::clone(&shared);
     let stack = (cfg.rt.stack_prefault_bytes + (256 << 10)).max(512 << 10);
@@ -129,7 +132,16 @@ pub fn run(opts: &RunOptions) -> anyhow::Result<Outcome> {
             }
             // The main thread says go (with the log sink) or stop (None).
             let sink = go_rx.recv().ok().flatten()?;
-            let r = run_loop(&mut backend, &mut cycle, &loop_cfg, &sink, &thread_shared, None, schedule.as_mut());
+            let r = run_loop(
+                &mut backend,
+                &mut cycle,
+                &loop_cfg,
+                &sink,
+                &thread_shared,
+                None,
+                schedule.as_mut(),
+                Some(&law_rx),
+            );
             drop(dma_guard);
             Some(r)
         })
@@ -179,6 +191,24 @@ pub fn run(opts: &RunOptions) -> anyhow::Result<Outcome> {
     } else {
         (None, LogSink::disabled())
     };
+    let control = if cfg.control.enabled {
+        match crate::control::server::Server::start(
+            &cfg.control,
+            Arc::clone(&shared),
+            law_tx,
+            sink.clone(),
+            initial_law,
+        ) {
+            Ok(s) => Some(s),
+            Err(e) => {
+                let _ = go_tx.send(None);
+                let _ = handle.join();
+                return Err(e);
+            }
+        }
+    } else {
+        None
+    };
     let started = Instant::now();
     let _ = go_tx.send(Some(sink.clone()));
 
@@ -195,6 +225,7 @@ pub fn run(opts: &RunOptions) -> anyhow::Result<Outcome> {
         }
     };
     notify(&[NotifyState::Stopping]);
+    drop(control);
     let stats = logger.map(Logger::finish);
     let (rss_end, rss_peak) = os::rss_kib();
     let real_s = started.elapsed().as_secs_f64();

@@ -18,7 +18,7 @@ pub mod daemon;
 pub mod os;
 pub mod overrun;
 
-use std::sync::atomic::{AtomicU64, AtomicU8, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicU8, AtomicUsize, Ordering};
 use std::sync::Arc;
 
 use hal::{Command, Rig};
@@ -32,6 +32,7 @@ use crate::histogram::Histogram;
 use crate::log::LogSink;
 use crate::record::{Record, Timing};
 use crate::safety::{FailCause, SafetyEvent};
+use controllers::{Law, LawKind};
 use overrun::{missed_deadlines, OverrunPolicy};
 
 /// Loop states published in [`Shared::state`].
@@ -61,6 +62,15 @@ pub struct Shared {
     pub overruns: AtomicU64,
     /// One of [`state`].
     pub state: AtomicU8,
+    /// Set by the control socket's `fail-safe`, cleared by `clear-fail-safe`: the loop holds the
+    /// fail-safe current (`FailCause::Operator`) while set.
+    pub operator_fail_safe: AtomicBool,
+    /// Law id in force (published each cycle).
+    pub law_id: AtomicU8,
+    /// The last command written, A, as f64 bits.
+    pub current_bits: AtomicU64,
+    /// The fail-safe cause of the last cycle (`FailCause as u8`, 0 = none).
+    pub fail_safe_cause: AtomicU8,
 }
 
 /// Called on the RT thread after every cycle with the number of cycles executed (instrumentation
@@ -152,6 +162,9 @@ pub struct EventCounts {
     pub faults: u64,
     /// HAL error policy stops.
     pub hal_stop: u64,
+    /// Control-socket requests (counted by the RT side only when it pushes them; the control thread
+    /// pushes its own).
+    pub operator: u64,
 }
 
 impl EventCounts {
@@ -169,6 +182,7 @@ impl EventCounts {
             EventKind::Stopping { .. } => &mut self.stopping,
             EventKind::Fault { .. } => &mut self.faults,
             EventKind::HalErrorStop { .. } => &mut self.hal_stop,
+            EventKind::Operator { .. } => &mut self.operator,
         };
         *slot += 1;
     }
@@ -238,6 +252,8 @@ pub struct LoopReport {
     pub sink_dropped: u64,
     /// Experiment steps applied, steps in the plan, and whether it ran to its end, when one ran.
     pub steps: Option<(usize, usize, bool)>,
+    /// The CAN backend's counts at the end (wrong-DLC and unknown-id frames, error frames...).
+    pub can: Option<hal::can::CanCounters>,
 }
 
 impl LoopReport {
@@ -272,6 +288,7 @@ impl LoopReport {
             thread_cpu_ns: 0,
             sink_dropped: 0,
             steps: None,
+            can: None,
         }
     }
 
@@ -297,6 +314,8 @@ impl Out<'_> {
 
 /// Run the cycle against the backend on the calling thread until stopped; then write the fail-safe
 /// current (the last write) and push a `Stopping` event. Allocates nothing once running.
+// Each argument is a distinct input the RT thread owns or shares; a struct would only hide that.
+#[allow(clippy::too_many_arguments)]
 pub fn run_loop(
     backend: &mut Backend,
     cycle: &mut Cycle,
@@ -305,6 +324,7 @@ pub fn run_loop(
     shared: &Shared,
     hook: Option<CycleHook>,
     mut schedule: Option<&mut Schedule>,
+    mailbox: Option<&crossbeam_channel::Receiver<LawKind>>,
 ) -> LoopReport {
     let period = backend.period_ns();
     let mut rep = LoopReport::new(period);
@@ -368,9 +388,26 @@ pub fn run_loop(
                 }
             }
         }
+        // Operator law changes (validated by the control thread), whole, at this cycle boundary.
+        if let Some(mb) = mailbox {
+            while let Ok(kind) = mb.try_recv() {
+                if let Ok(law) = Law::new(kind) {
+                    cycle.set_law(law);
+                    law_id = kind.id();
+                    rep.law_names[law_id as usize % SLOTS] = kind.name();
+                    sink.push(LogMsg::Params { cycle: k, t_ns, law: kind });
+                    out.event(k, t_ns, EventKind::LawChanged(kind));
+                }
+            }
+        }
         let truth = backend.truth_states(t_ns);
         // A failed write may have left the amplifier on any command: fail-safe until a write succeeds.
-        let external = policy.fail_safe().then_some(FailCause::Overrun).or(write_failed.then_some(FailCause::HalError));
+        let operator = shared.operator_fail_safe.load(Ordering::Relaxed).then_some(FailCause::Operator);
+        let external = policy
+            .fail_safe()
+            .then_some(FailCause::Overrun)
+            .or(write_failed.then_some(FailCause::HalError))
+            .or(operator);
         let o = cycle.step(sample.as_ref(), truth.as_ref(), external);
         write_failed = false;
         if let Err(e) = backend.write(&Command { current: o.current_a, shaker: None }) {
@@ -380,6 +417,9 @@ pub fn run_loop(
         }
         hal_failing = if rep.hal_errors > errors_before { hal_failing + 1 } else { 0 };
         let end = clock::now_ns();
+        shared.law_id.store(law_id, Ordering::Relaxed);
+        shared.current_bits.store(o.current_a.to_bits(), Ordering::Relaxed);
+        shared.fail_safe_cause.store(o.fail_safe.map_or(0, |c| c as u8), Ordering::Relaxed);
 
         if let Some(ev) = o.event {
             match ev {
@@ -483,6 +523,7 @@ pub fn run_loop(
     // The fail-safe current is the last thing the HAL sees.
     rep.final_write_ok = backend.write(&Command { current: cfg.fail_safe_a, shaker: None }).is_ok();
     rep.last_command_a = backend.last_command_a();
+    rep.can = backend.can_counters();
     let signal = match stopped_by {
         StopReason::Signal(s) => s,
         _ => 0,
