@@ -533,3 +533,46 @@ fn tempdir(prefix: &str) -> PathBuf {
     std::fs::create_dir_all(&d).unwrap_or_else(|e| panic!("creating {}: {e}", d.display()));
     d
 }
+
+/// The `rig` binary of this workspace for a test in this crate, built if needed (same profile and
+/// target directory; `$RIG_BIN` overrides), so a guest never runs a stale binary.
+pub fn rig_binary() -> PathBuf {
+    if let Some(p) = std::env::var_os("RIG_BIN") {
+        return PathBuf::from(p);
+    }
+    let exe = std::env::current_exe().expect("test executable path");
+    let profile_dir = exe.parent().and_then(Path::parent).expect("target/<profile>/deps/<test>");
+    let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+    let status = Command::new(cargo)
+        .args(["build", "--quiet", "-p", "rig-daemon", "--bin", "rig"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .status()
+        .expect("running cargo build for the rig binary");
+    assert!(status.success(), "cargo build -p rig-daemon --bin rig failed");
+    let rig = profile_dir.join("rig");
+    assert!(rig.is_file(), "{} not found after building it", rig.display());
+    rig
+}
+
+/// Decode base64 (how guest tests bring binary files back over the serial console); characters
+/// outside the alphabet (line breaks, padding) are skipped.
+pub fn base64_decode(text: &str) -> Vec<u8> {
+    let val = |c: u8| match c {
+        b'A'..=b'Z' => Some(c - b'A'),
+        b'a'..=b'z' => Some(c - b'a' + 26),
+        b'0'..=b'9' => Some(c - b'0' + 52),
+        b'+' => Some(62),
+        b'/' => Some(63),
+        _ => None,
+    };
+    let (mut out, mut acc, mut bits) = (Vec::new(), 0u32, 0);
+    for v in text.bytes().filter_map(val) {
+        acc = (acc << 6) | u32::from(v);
+        bits += 6;
+        if bits >= 8 {
+            bits -= 8;
+            out.push((acc >> bits) as u8);
+        }
+    }
+    out
+}

@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 use hal::can::{CanConfig, CanLayout};
 use hal::SignalStatus;
 use rig_daemon::log::read_states;
-use rig_tests::qemu::QemuGuest;
+use rig_tests::qemu::{base64_decode, rig_binary, QemuGuest};
 
 const CONFIG: &str = r#"
 [backend]
@@ -75,36 +75,6 @@ exit $rc
 
 fn workspace() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("workspace root").to_path_buf()
-}
-
-/// The `rig` binary of this build (built by `cargo test --workspace` for rig-daemon's own tests).
-fn rig_binary() -> PathBuf {
-    let exe = std::env::current_exe().expect("test binary path");
-    let dir = exe.parent().and_then(Path::parent).expect("target/<profile>");
-    let rig = dir.join("rig");
-    assert!(rig.exists(), "{} is missing: build it first with `cargo build -p rig-daemon --bin rig`", rig.display());
-    rig
-}
-
-fn base64_decode(text: &str) -> Vec<u8> {
-    let val = |c: u8| match c {
-        b'A'..=b'Z' => Some(c - b'A'),
-        b'a'..=b'z' => Some(c - b'a' + 26),
-        b'0'..=b'9' => Some(c - b'0' + 52),
-        b'+' => Some(62),
-        b'/' => Some(63),
-        _ => None,
-    };
-    let (mut out, mut acc, mut bits) = (Vec::new(), 0u32, 0);
-    for v in text.bytes().filter_map(val) {
-        acc = (acc << 6) | u32::from(v);
-        bits += 6;
-        if bits >= 8 {
-            bits -= 8;
-            out.push((acc >> bits) as u8);
-        }
-    }
-    out
 }
 
 /// One answer of the node (a row of its --log CSV).

@@ -19,7 +19,7 @@ use hal::can::{CanConfig, CanLayout};
 use hal::SignalStatus;
 use rig_daemon::log::read_states;
 use rig_daemon::safety::FailCause;
-use rig_tests::qemu::QemuGuest;
+use rig_tests::qemu::{base64_decode, rig_binary, QemuGuest};
 
 const PERIOD_NS: u64 = 10_000_000;
 const STALE_NS: u64 = 15_000_000;
@@ -93,36 +93,6 @@ exit $rc
 
 fn workspace() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("workspace root").to_path_buf()
-}
-
-/// The `rig` binary of this build (`cargo build -p rig-daemon --bin rig`).
-fn rig_binary() -> PathBuf {
-    let exe = std::env::current_exe().expect("test binary path");
-    let dir = exe.parent().and_then(Path::parent).expect("target/<profile>");
-    let rig = dir.join("rig");
-    assert!(rig.exists(), "{} is missing: build it first with `cargo build -p rig-daemon --bin rig`", rig.display());
-    rig
-}
-
-fn base64_decode(text: &str) -> Vec<u8> {
-    let val = |c: u8| match c {
-        b'A'..=b'Z' => Some(c - b'A'),
-        b'a'..=b'z' => Some(c - b'a' + 26),
-        b'0'..=b'9' => Some(c - b'0' + 52),
-        b'+' => Some(62),
-        b'/' => Some(63),
-        _ => None,
-    };
-    let (mut out, mut acc, mut bits) = (Vec::new(), 0u32, 0);
-    for v in text.bytes().filter_map(val) {
-        acc = (acc << 6) | u32::from(v);
-        bits += 6;
-        if bits >= 8 {
-            bits -= 8;
-            out.push((acc >> bits) as u8);
-        }
-    }
-    out
 }
 
 /// One answer of a node: raw values sent and the junk frames that followed it.

@@ -12,11 +12,10 @@
 //! where the driver is detached under the running daemon ([`device_gone`]). The logs come out of the
 //! guest base64-encoded on the serial console and are read here with the daemon's own reader.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::path::Path;
 
 use rig_daemon::log::{read_states, ReadLog};
-use rig_tests::qemu::{GuestOutput, QemuGuest};
+use rig_tests::qemu::{base64_decode, rig_binary, GuestOutput, QemuGuest};
 
 const CONFIG: &str = "/cfg/comedi-test.toml";
 const LOOP_CONFIG: &str = "/cfg/comedi-loop.toml";
@@ -26,25 +25,6 @@ const FAIL_SAFE_A: f64 = 0.05;
 
 fn raw10(volts: f64) -> u32 {
     ((volts + 10.0) / 20.0 * 65535.0).round() as u32
-}
-
-/// The `rig` binary of this workspace, built if needed (same profile and target directory).
-fn rig_binary() -> PathBuf {
-    if let Some(p) = std::env::var_os("RIG_BIN") {
-        return PathBuf::from(p);
-    }
-    let exe = std::env::current_exe().expect("test executable path");
-    let profile_dir = exe.parent().and_then(Path::parent).expect("target/<profile>/deps/<test>");
-    let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
-    let status = Command::new(cargo)
-        .args(["build", "--quiet", "-p", "rig-daemon", "--bin", "rig"])
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .status()
-        .expect("running cargo build for the rig binary");
-    assert!(status.success(), "cargo build -p rig-daemon --bin rig failed");
-    let rig = profile_dir.join("rig");
-    assert!(rig.is_file(), "{} not found after building it", rig.display());
-    rig
 }
 
 const SCRIPT: &str = r#"
@@ -138,27 +118,6 @@ fn log_of(out: &GuestOutput, name: &str) -> ReadLog {
     let log = read_states(&path).unwrap_or_else(|e| panic!("reading the guest's {name}: {e}"));
     let _ = std::fs::remove_file(&path);
     log
-}
-
-fn base64_decode(s: &str) -> Vec<u8> {
-    let val = |c: u8| match c {
-        b'A'..=b'Z' => c - b'A',
-        b'a'..=b'z' => c - b'a' + 26,
-        b'0'..=b'9' => c - b'0' + 52,
-        b'+' => 62,
-        b'/' => 63,
-        _ => panic!("not base64: {c}"),
-    } as u32;
-    let mut out = Vec::with_capacity(s.len() * 3 / 4);
-    for chunk in s.as_bytes().chunks(4) {
-        let n = chunk.iter().take_while(|&&c| c != b'=').count();
-        let mut acc = 0u32;
-        for (i, &c) in chunk.iter().take(n).enumerate() {
-            acc |= val(c) << (18 - 6 * i);
-        }
-        out.extend_from_slice(&acc.to_be_bytes()[1..n.max(1)]);
-    }
-    out
 }
 
 fn raw_in(out: &GuestOutput, name: &str) -> u32 {
