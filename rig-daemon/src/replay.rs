@@ -182,7 +182,11 @@ pub fn replay(opts: &ReplayOptions) -> anyhow::Result<ReplayReport> {
                 plan = Some((spec, map.get("plan_toml").cloned().unwrap_or_default()));
             }
             LogItem::Step(step) => {
-                let s = setup.get_or_insert(build(opts, config.as_ref(), plan.as_ref(), &mut rep)?);
+                if setup.is_none() {
+                    // Built once, before the first message that needs it (not eagerly per message).
+                    setup = Some(build(opts, config.as_ref(), plan.as_ref(), &mut rep)?);
+                }
+                let Some(s) = setup.as_mut() else { unreachable!("just built") };
                 if step.phase == StepPhase::Start {
                     match s.schedule.as_mut() {
                         Some(sched) if step.index < sched.len() => {
@@ -218,7 +222,11 @@ pub fn replay(opts: &ReplayOptions) -> anyhow::Result<ReplayReport> {
                 }
             }
             LogItem::Params(p) => {
-                let s = setup.get_or_insert(build(opts, config.as_ref(), plan.as_ref(), &mut rep)?);
+                if setup.is_none() {
+                    // Built once, before the first message that needs it (not eagerly per message).
+                    setup = Some(build(opts, config.as_ref(), plan.as_ref(), &mut rep)?);
+                }
+                let Some(s) = setup.as_mut() else { unreachable!("just built") };
                 if s.law_override.is_none() && s.cycle.law().kind() != &p.law {
                     s.cycle.set_law(Law::new(p.law).map_err(|e| anyhow!("{}: logged law: {e}", opts.log.display()))?);
                     law_id = p.law.id();
@@ -226,7 +234,11 @@ pub fn replay(opts: &ReplayOptions) -> anyhow::Result<ReplayReport> {
             }
             LogItem::Timing(t) => last_missed = t.missed,
             LogItem::State(r) => {
-                let s = setup.get_or_insert(build(opts, config.as_ref(), plan.as_ref(), &mut rep)?);
+                if setup.is_none() {
+                    // Built once, before the first message that needs it (not eagerly per message).
+                    setup = Some(build(opts, config.as_ref(), plan.as_ref(), &mut rep)?);
+                }
+                let Some(s) = setup.as_mut() else { unreachable!("just built") };
                 if rep.cycles == 0 {
                     law_id = s.cycle.law().kind().id();
                 }

@@ -175,6 +175,13 @@ fn replay_with_another_law_writes_what_it_would_have_done() {
     assert_eq!(v["law"], "passive fraction 0.25");
     assert!(v["identical"].as_u64().unwrap() < v["cycles"].as_u64().unwrap());
     let new = read_states(&out).unwrap();
+    // The output is built once: no stray partial files beside it.
+    let stray: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok().map(|e| e.file_name().to_string_lossy().into_owned()))
+        .filter(|n| n.contains("partial"))
+        .collect();
+    assert!(stray.is_empty(), "{stray:?}");
     let old = read_states(&log).unwrap();
     assert_eq!(new.records.len(), old.records.len());
     for (n, o) in new.records.iter().zip(&old.records) {
