@@ -19,40 +19,8 @@ use hal::SignalStatus;
 use rig_daemon::log::read_states;
 use rig_tests::qemu::{base64_decode, rig_binary, QemuGuest};
 
-const CONFIG: &str = r#"
-[backend]
-kind = "can"
-
-[can]
-interface = "vcan0"
-dbc = "config/can/rig-sensor-node.dbc"
-period_ns = 10000000
-sync = true
-stale_after_ns = 15000000
-counters = { SensorNode_Data = "Counter" }
-
-[can.signals]
-a_base = { message = "SensorNode_Data", signal = "BaseAccel" }
-a_mass = { message = "SensorNode_Data", signal = "MassAccel" }
-x_rel = { message = "SensorNode_Data", signal = "RelDisp" }
-
-[can.command]
-message = "Rig_Command"
-current = "DamperCurrent"
-shaker = "ShakerDrive"
-
-[sim.excitation]
-kind = "sine"
-amplitude_m = 0.002
-freq_hz = 8.0
-
-[rt]
-duration_s = 3
-cpu_dma_latency = false
-
-[log]
-dir = "/tmp/logs"
-"#;
+/// The daemon config in the guest (shared with qemu_can_faults.rs).
+const CONFIG: &str = include_str!("../qemu/can-guest.toml");
 
 const SCRIPT: &str = r#"
 set -e

@@ -24,40 +24,13 @@ use rig_tests::qemu::{base64_decode, rig_binary, QemuGuest};
 const PERIOD_NS: u64 = 10_000_000;
 const STALE_NS: u64 = 15_000_000;
 
-const CONFIG: &str = r#"
-[backend]
-kind = "can"
-
-[can]
-interface = "vcan0"
-dbc = "config/can/rig-sensor-node.dbc"
-period_ns = 10000000
-sync = true
-stale_after_ns = 15000000
-counters = { SensorNode_Data = "Counter" }
-
-[can.signals]
-a_base = { message = "SensorNode_Data", signal = "BaseAccel" }
-a_mass = { message = "SensorNode_Data", signal = "MassAccel" }
-x_rel = { message = "SensorNode_Data", signal = "RelDisp" }
-
-[can.command]
-message = "Rig_Command"
-current = "DamperCurrent"
-shaker = "ShakerDrive"
-
-[sim.excitation]
-kind = "sine"
-amplitude_m = 0.002
-freq_hz = 8.0
-
-[rt]
-duration_s = 7
-cpu_dma_latency = false
-
-[log]
-dir = "/tmp/logs"
-"#;
+/// The daemon config in the guest: the one of qemu_can.rs, run for 7 s.
+fn config() -> String {
+    let base = include_str!("../qemu/can-guest.toml");
+    let text = base.replace("duration_s = 3\n", "duration_s = 7\n");
+    assert_ne!(text, base, "tests/qemu/can-guest.toml no longer sets duration_s = 3");
+    text
+}
 
 const SCRIPT: &str = r#"
 set -e
@@ -129,7 +102,7 @@ fn can_faults_node_loss_junk_frames_and_interface_down() {
     let dir = std::env::temp_dir().join(format!("rig-qemu-can-faults-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let cfg_path = dir.join("c.toml");
-    std::fs::write(&cfg_path, CONFIG).unwrap();
+    std::fs::write(&cfg_path, config()).unwrap();
     let dbc = workspace().join("config/can/rig-sensor-node.dbc");
     let guest = QemuGuest::new()
         .modules(&["vcan", "can-raw"])
@@ -145,7 +118,7 @@ fn can_faults_node_loss_junk_frames_and_interface_down() {
     out.assert_passed();
     let _ = std::fs::remove_dir_all(&dir);
 
-    let mut can: CanConfig = toml::from_str::<toml::Table>(CONFIG).unwrap()["can"].clone().try_into().unwrap();
+    let mut can: CanConfig = toml::from_str::<toml::Table>(&config()).unwrap()["can"].clone().try_into().unwrap();
     can.dbc = dbc;
     let layout = CanLayout::new(&can, &hal::can::layout::load_dbc(&can.dbc).unwrap()).unwrap();
     let sig: Vec<_> = (0..3).map(|i| layout.signal(i).unwrap().clone()).collect();
