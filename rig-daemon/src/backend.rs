@@ -30,6 +30,13 @@ impl Backend {
     /// Build the backend `cfg` describes (no hardware is touched: a real backend opens its devices in
     /// [`Backend::open`]).
     pub fn new(cfg: &DaemonConfig) -> Result<Backend, ConfigError> {
+        if cfg.backend.kind != BackendKind::Sim && cfg.cycle.signs == SignSource::Truth {
+            return Err(ConfigError::field(
+                "cycle.signs",
+                "truth",
+                "needs the sim backend: a real rig has no true states; use \"estimator\"",
+            ));
+        }
         match cfg.backend.kind {
             BackendKind::Sim => {
                 let rig = SimRig::new(&cfg.sim).map_err(|e| match e {
@@ -40,26 +47,10 @@ impl Backend {
                 Ok(Backend::Sim(Box::new(SimBackend::new(rig, &cfg.test.stalls, cfg.cycle.signs))))
             }
             BackendKind::Comedi => {
-                if cfg.cycle.signs == SignSource::Truth {
-                    return Err(ConfigError::field(
-                        "cycle.signs",
-                        "truth",
-                        "needs the sim backend: a real rig has no true states; use \"estimator\"",
-                    ));
-                }
                 let spec = cfg.comedi.to_spec(&cfg.cycle.limits)?;
                 Ok(Backend::Comedi(Box::new(crate::comedi_backend::ComediBackend::new(spec))))
             }
-            BackendKind::Can => {
-                if cfg.cycle.signs == SignSource::Truth {
-                    return Err(ConfigError::field(
-                        "cycle.signs",
-                        "truth",
-                        "needs the sim backend: a real rig has no true states; use \"estimator\"",
-                    ));
-                }
-                Ok(Backend::Can(Box::new(crate::can::CanBackend::new(cfg)?)))
-            }
+            BackendKind::Can => Ok(Backend::Can(Box::new(crate::can::CanBackend::new(cfg)?))),
         }
     }
 
