@@ -137,14 +137,10 @@ pub fn run_cycles(
         while let Some(ev) = backend.take_fault_event() {
             event(k, t_ns, ev);
         }
-        while let Some(i) = schedule.due(k) {
-            let applied = schedule.apply(i, cycle, Some(&mut *backend));
-            sink.push_waiting(LogMsg::Step { index: i as u32, cycle: k, t_ns });
-            if let Some(law) = applied.law_changed {
-                law_id = law.id();
-                sink.push_waiting(LogMsg::Params { cycle: k, t_ns, law });
-                event(k, t_ns, EventKind::LawChanged(law));
-            }
+        if let Some(law) = schedule.apply_due(k, t_ns, cycle, backend, &mut |m| {
+            sink.push_waiting(m);
+        }) {
+            law_id = law.id();
         }
         let truth = backend.truth_states(t_ns);
         // As the RT loop: after a failed write, fail-safe until a write succeeds.

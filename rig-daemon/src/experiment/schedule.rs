@@ -8,6 +8,7 @@ use sim_hal::PreparedExcitation;
 use super::spec::PlanSpec;
 use crate::backend::Backend;
 use crate::cycle::Cycle;
+use crate::events::{Event, EventKind, LogMsg};
 use crate::safety::LimitsConfig;
 
 /// Why a plan cannot run with this config.
@@ -118,6 +119,32 @@ impl Schedule {
     /// Steps applied so far.
     pub fn applied(&self) -> usize {
         self.next
+    }
+
+    /// Apply every step due before cycle `k` (sample time `t_ns`) in order, handing what to log to
+    /// `emit`: a `Step` message per step and, when the law changes, a `Params` message and a
+    /// `LawChanged` event. Returns the law now in force if any step changed it. The runners' one way
+    /// of switching steps; allocates nothing.
+    #[inline]
+    pub fn apply_due(
+        &mut self,
+        k: u64,
+        t_ns: u64,
+        cycle: &mut Cycle,
+        backend: &mut Backend,
+        emit: &mut impl FnMut(LogMsg),
+    ) -> Option<LawKind> {
+        let mut changed = None;
+        while let Some(i) = self.due(k) {
+            let applied = self.apply(i, cycle, Some(&mut *backend));
+            emit(LogMsg::Step { index: i as u32, cycle: k, t_ns });
+            if let Some(law) = applied.law_changed {
+                emit(LogMsg::Params { cycle: k, t_ns, law });
+                emit(LogMsg::Event(Event { cycle: k, t_ns, kind: EventKind::LawChanged(law) }));
+                changed = Some(law);
+            }
+        }
+        changed
     }
 
     /// Apply step `i` (the one [`Schedule::due`] returned): law and current map into the cycle, the

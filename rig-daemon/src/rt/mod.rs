@@ -377,15 +377,15 @@ pub fn run_loop(
         // Experiment steps due at this cycle: switched after the read (the sample closes the old
         // step) and before the law decides (the cycle is the new step's first).
         if let Some(s) = schedule.as_deref_mut() {
-            while let Some(i) = s.due(k) {
-                let applied = s.apply(i, cycle, Some(&mut *backend));
-                sink.push(LogMsg::Step { index: i as u32, cycle: k, t_ns });
-                if let Some(law) = applied.law_changed {
-                    law_id = law.id();
-                    rep.law_names[law_id as usize % SLOTS] = law.name();
-                    sink.push(LogMsg::Params { cycle: k, t_ns, law });
-                    out.event(k, t_ns, EventKind::LawChanged(law));
+            let mut emit = |m: LogMsg| match m {
+                LogMsg::Event(e) => out.event(e.cycle, e.t_ns, e.kind),
+                m => {
+                    sink.push(m);
                 }
+            };
+            if let Some(law) = s.apply_due(k, t_ns, cycle, backend, &mut emit) {
+                law_id = law.id();
+                rep.law_names[law_id as usize % SLOTS] = law.name();
             }
         }
         // Operator law changes (validated by the control thread), whole, at this cycle boundary.
