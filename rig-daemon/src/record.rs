@@ -42,6 +42,9 @@ pub struct Record {
     pub read_failed: bool,
     /// Fail-safe forced by the runner (overrun policy, operator), if any.
     pub external_fault: Option<FailCause>,
+    /// True when writing this cycle's command failed: the amplifier may not hold `current_a`
+    /// (the next cycle is forced to fail-safe, see `external_fault`).
+    pub write_failed: bool,
 }
 
 impl Record {
@@ -75,6 +78,7 @@ impl Record {
             fail_safe: out.fail_safe,
             read_failed: sample.is_none(),
             external_fault,
+            write_failed: false,
         }
     }
 }

@@ -159,6 +159,9 @@ fn hal_read_and_write_errors_go_fail_safe_and_the_policy_stops_with_exit_5() {
     }
     assert_eq!(log.records[w1 as usize].fail_safe, None, "back on the law at once");
     assert_eq!(log.records[w0 as usize - 1].fail_safe, None);
+    // The record says which commands never reached the amplifier: exactly the failed writes.
+    let failed: Vec<u64> = log.records.iter().filter(|r| r.write_failed).map(|r| r.cycle).collect();
+    assert_eq!(failed, (w0 - 1..w1 - 1).collect::<Vec<_>>(), "write_failed marks the cycles whose write failed");
     // Replay re-runs the failed reads and the forced fail-safe exactly.
     let o = rig(&["replay", log.path.to_str().unwrap()]);
     assert!(o.status.success() && text(&o).contains("bit-identical"), "{}", text(&o));

@@ -1,5 +1,5 @@
 //! CAN fault cases over the real kernel CAN stack of a QEMU guest (the harness of tests/src/qemu.rs,
-//! the setup of qemu_can.rs): one daemon run of 7 s at 100 Hz against `rig sim-node --junk` on vcan0,
+//! the setup of qemu_can.rs): one daemon run of 9 s at 100 Hz against `rig sim-node --junk` on vcan0,
 //! during which the guest script
 //! 1. stops the node (SIGTERM) once it has answered 150 SYNCs, and starts a new one 0.5 s later;
 //! 2. sends junk all along: after each answer the node sends a wrong-DLC frame of the data message's id
@@ -22,13 +22,21 @@ use rig_daemon::safety::FailCause;
 use rig_tests::qemu::{base64_decode, rig_binary, QemuGuest};
 
 const PERIOD_NS: u64 = 10_000_000;
-const STALE_NS: u64 = 15_000_000;
+/// The staleness limit here: 40 ms, not the 15 ms of qemu_can.rs. Under TCG on a busy host a node's
+/// answer now and then takes 30 ms; each such late answer would be a stale episode and 0.75 s of
+/// re-settling, and the scripted faults would land on a loop that never got back to its law.
+const STALE_NS: u64 = 40_000_000;
 
-/// The daemon config in the guest: the one of qemu_can.rs, run for 7 s.
+/// The daemon config in the guest: the one of qemu_can.rs, run for 9 s with the limit above.
 fn config() -> String {
     let base = include_str!("../qemu/can-guest.toml");
-    let text = base.replace("duration_s = 3\n", "duration_s = 7\n");
-    assert_ne!(text, base, "tests/qemu/can-guest.toml no longer sets duration_s = 3");
+    let text = base
+        .replace("duration_s = 3\n", "duration_s = 9\n")
+        .replace("stale_after_ns = 15000000\n", &format!("stale_after_ns = {STALE_NS}\n"));
+    assert!(
+        text.contains("duration_s = 9\n") && text.contains(&format!("stale_after_ns = {STALE_NS}\n")),
+        "tests/qemu/can-guest.toml no longer sets duration_s = 3 and stale_after_ns = 15000000"
+    );
     text
 }
 
@@ -219,9 +227,18 @@ fn can_faults_node_loss_junk_frames_and_interface_down() {
     let k_down = recs.iter().position(|r| r.cycle == c_down).expect("the cycle of the first HAL error");
     let k_up = recs.iter().position(|r| r.cycle == c_up).expect("the cycle of the last HAL error");
     assert!(recs[settle_end..k_down].iter().any(|r| r.current_a > 0.0), "the law drove before the link went down");
-    assert_eq!(recs[k_down].fail_safe, Some(FailCause::HalError), "the cycle the interface went down");
-    assert!(recs[k_down..=k_up].iter().all(|r| r.fail_safe.is_some() && r.current_a == 0.0), "fail-safe while down");
-    assert_eq!(ev("fail-safe: hal-error", c_down), Some(c_down));
+    // The link can go down between the read and the write: then the read still had fresh samples,
+    // the write failed (and the record says so), and fail-safe starts the next cycle.
+    let k_safe = if recs[k_down].read_failed {
+        k_down
+    } else {
+        assert!(recs[k_down].write_failed, "the first HAL error failed neither read nor write: {:?}", recs[k_down]);
+        assert_eq!(recs[k_down + 1].external_fault, Some(FailCause::HalError), "the cycle after the failed write");
+        k_down + 1
+    };
+    assert_eq!(recs[k_safe].fail_safe, Some(FailCause::HalError), "the cycle the interface went down");
+    assert!(recs[k_safe..=k_up].iter().all(|r| r.fail_safe.is_some() && r.current_a == 0.0), "fail-safe while down");
+    assert_eq!(ev("fail-safe: hal-error", c_down), Some(recs[k_safe].cycle));
     let back = (k_up + 1..recs.len()).find(|&i| fresh(i)).expect("fresh samples once vcan0 is up");
     let law = (back..recs.len()).find(|&i| recs[i].fail_safe.is_none()).expect("the law drives again after vcan0 up");
     assert!(recs[law..].iter().any(|r| r.current_a > 0.0));

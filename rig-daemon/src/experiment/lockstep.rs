@@ -154,7 +154,8 @@ pub fn run_cycles(
         if let Some(ev) = o.event {
             event(k, t_ns, EventKind::Safety(ev));
         }
-        let record = Record::new(k, sample.as_ref(), law_id, &o, external);
+        let mut record = Record::new(k, sample.as_ref(), law_id, &o, external);
+        record.write_failed = write_failed;
         sink.push_waiting(LogMsg::Cycle(record, Timing { cycle: k, ..Timing::default() }));
         if k % 20_000 == 0 {
             progress(k);

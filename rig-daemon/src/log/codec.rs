@@ -150,6 +150,7 @@ pub fn state(r: &Record) -> rig::State {
         fail_safe: cause_to(r.fail_safe),
         read_failed: r.read_failed,
         external_fault: cause_to(r.external_fault),
+        write_failed: r.write_failed,
     }
 }
 
@@ -189,6 +190,7 @@ pub fn record(m: &rig::State) -> Result<Record, String> {
         fail_safe: cause_from(m.fail_safe)?,
         read_failed: m.read_failed,
         external_fault: cause_from(m.external_fault)?,
+        write_failed: m.write_failed,
     })
 }
 

@@ -74,6 +74,7 @@ pub fn record(k: u64) -> Record {
         requested_a: 0.04 * (k % 13) as f64,
         read_failed: k % 389 == 5,
         external_fault: if k % 401 < 3 { Some(FailCause::Overrun) } else { None },
+        write_failed: k % 409 == 7,
         current_a: 0.4 * ((k % 17) as f64 / 16.0),
         fail_safe,
     }
@@ -250,5 +251,6 @@ pub fn sine_record(plan: &PlanSpec, k: u64) -> Record {
         fail_safe,
         read_failed: false,
         external_fault: None,
+        write_failed: false,
     }
 }
