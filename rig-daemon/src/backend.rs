@@ -120,6 +120,18 @@ impl Backend {
         }
     }
 
+    /// What prepares excitations, for the control thread, which builds a plan off the RT thread while
+    /// the backend runs: a copy of the sim rig (or of the CAN backend's drive generator) and the
+    /// excitation running now (what a plan started from the socket returns to). None for comedi,
+    /// whose shaker drive has no generator.
+    pub fn excitation_preparer(&self) -> Option<(SimRig, Excitation)> {
+        match self {
+            Backend::Sim(s) => Some((s.rig.clone(), s.rig.config().excitation.clone())),
+            Backend::Can(c) => c.drive_excitation().map(|e| (c.drive_generator().clone(), e.clone())),
+            Backend::Comedi(_) => None,
+        }
+    }
+
     /// Switch to a prepared excitation now (`p` receives the old one). Allocates nothing.
     #[inline]
     pub fn switch_excitation(&mut self, p: &mut PreparedExcitation) {

@@ -86,7 +86,8 @@ pub struct CtlArgs {
     /// Print the raw JSON reply.
     #[arg(long)]
     pub json: bool,
-    /// status, watch, set-law LAW [k=v ...], set-param k=v, fail-safe, clear-fail-safe, shutdown.
+    /// status, watch, set-law LAW [k=v ...], set-param k=v, start-experiment PLAN.toml, stop-experiment,
+    /// start-recording, stop-recording, fail-safe, clear-fail-safe, shutdown.
     pub command: String,
     /// The command's arguments.
     pub args: Vec<String>,

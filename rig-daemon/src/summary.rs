@@ -129,6 +129,8 @@ pub struct LogSummary {
     pub lost_after_error: u64,
     /// File rotations.
     pub rotations: u64,
+    /// Messages not written because recording was off (control socket).
+    pub unrecorded: u64,
 }
 
 /// Memory and CPU of the process.
@@ -442,6 +444,9 @@ impl Summary {
                 l.write_errors,
                 l.files.len()
             );
+            if l.unrecorded > 0 {
+                let _ = writeln!(t, "              {} messages not recorded (recording was off)", l.unrecorded);
+            }
             if let Some(m) = &l.mcap {
                 let _ = writeln!(t, "  MCAP        {}", m.display());
             }

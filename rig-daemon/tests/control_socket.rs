@@ -3,61 +3,23 @@
 //! oversize and silent clients and a burst of 10 000 requests are answered or refused clearly; the
 //! operator's fail-safe latch holds the fail-safe current; `rig ctl` talks to it; shutdown stops it.
 
+mod common;
+
 use std::io::{BufRead, BufReader, Write};
 use std::os::unix::net::UnixStream;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::time::{Duration, Instant};
+
+use common::{ask, ctl, temp_dir};
 
 use rig_daemon::log::read_states;
 use rig_daemon::safety::FailCause;
 
-fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("rig-ctl-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn ask(sock: &Path, line: &str) -> serde_json::Value {
-    let mut s = UnixStream::connect(sock).unwrap();
-    writeln!(s, "{line}").unwrap();
-    let mut reply = String::new();
-    BufReader::new(&s).read_line(&mut reply).unwrap();
-    serde_json::from_str(&reply).unwrap_or_else(|e| panic!("{reply:?}: {e}"))
-}
-
-fn ctl(sock: &Path, args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_rig"))
-        .args(["ctl", "--socket", sock.to_str().unwrap()])
-        .args(args)
-        .output()
-        .unwrap()
-}
-
 #[test]
 fn operator_switches_laws_safely_while_the_rig_runs() {
     let dir = temp_dir("run");
-    let sock = dir.join("control.sock");
-    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/default.toml")).unwrap();
-    let text = text
-        .replace("dir = \"out/logs\"", &format!("dir = \"{}\"", dir.join("logs").display()))
-        .replace("law = \"nrs\"\nbeta = 0.0\ngamma = 0.7", "law = \"rakheja-sankar\"\nbeta = 0.0")
-        .replace("duration_s = 30.0\nstack", "duration_s = 0.0\nstack");
-    assert!(text.contains("rakheja-sankar") && text.contains("duration_s = 0.0"), "config/default.toml changed");
-    let cfg = dir.join("rig.toml");
-    std::fs::write(&cfg, format!("{text}\n[control]\nenabled = true\nsocket = \"{}\"\n", sock.display())).unwrap();
-    let child = Command::new(env!("CARGO_BIN_EXE_rig"))
-        .args(["run", "--config", cfg.to_str().unwrap()])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let t0 = Instant::now();
-    while !(sock.exists() && UnixStream::connect(&sock).is_ok()) {
-        assert!(t0.elapsed() < Duration::from_secs(20), "no control socket");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let (cfg, sock) = common::config(&dir, 0.0, "");
+    let child = common::start(&cfg, &sock, &[]);
     let status = ask(&sock, "{\"cmd\":\"status\"}");
     assert_eq!((status["v"].as_u64(), status["ok"].as_bool()), (Some(1), Some(true)), "{status}");
     std::thread::sleep(Duration::from_millis(1500));
@@ -119,18 +81,17 @@ fn operator_switches_laws_safely_while_the_rig_runs() {
 
     // The operator's fail-safe latch.
     assert_eq!(ask(&sock, r#"{"cmd":"fail-safe"}"#)["ok"], true);
-    std::thread::sleep(Duration::from_millis(300));
-    let st = ask(&sock, r#"{"cmd":"status"}"#);
-    assert_eq!((st["operator_fail_safe"].as_bool(), st["fail_safe"].as_str()), (Some(true), Some("operator")), "{st}");
+    // The cause shown is the first that holds: an overrun fail-safe (a loaded machine) outranks the
+    // operator's until it clears.
+    let st = common::wait_status(&sock, 10.0, |s| s["fail_safe"] == "operator");
+    assert_eq!(st["operator_fail_safe"].as_bool(), Some(true), "{st}");
     assert_eq!(st["current_a"].as_f64(), Some(0.0), "the fail-safe current");
     assert_eq!(ask(&sock, r#"{"cmd":"clear-fail-safe"}"#)["ok"], true);
     std::thread::sleep(Duration::from_millis(300));
     let o = ctl(&sock, &["status"]);
     assert!(String::from_utf8_lossy(&o.stdout).contains("running"), "{o:?}");
     assert_eq!(ask(&sock, r#"{"cmd":"shutdown"}"#)["ok"], true);
-    let out = child.wait_with_output().unwrap();
-    let text = String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{text}");
+    let text = common::finish(child);
     assert!(!sock.exists(), "the socket is removed on stop");
     println!("{text}");
 

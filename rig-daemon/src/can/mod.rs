@@ -96,6 +96,16 @@ impl CanBackend {
         self.exc_rig.prepare_excitation(e.clone())
     }
 
+    /// The excitation the shaker drive generates, when the config maps a drive signal.
+    pub fn drive_excitation(&self) -> Option<&Excitation> {
+        self.drive.as_ref().map(|d| d.excitation())
+    }
+
+    /// The rig that prepares the drive's excitations (timing only; its plant is not used).
+    pub fn drive_generator(&self) -> &SimRig {
+        &self.exc_rig
+    }
+
     /// Switch the shaker drive to `p` now (its clock starts at the next write).
     pub fn switch_excitation(&mut self, p: &mut PreparedExcitation) {
         if let Some(d) = self.drive.as_mut() {

@@ -42,10 +42,19 @@ pub fn build(command: &str, args: &[String]) -> anyhow::Result<serde_json::Value
             let v: f64 = v.parse().with_context(|| format!("set-param: '{v}' is not a number"))?;
             serde_json::json!({ "cmd": "set-param", "name": k, "value": v })
         }
-        ("fail-safe" | "clear-fail-safe" | "shutdown", []) => serde_json::json!({ "cmd": command }),
+        ("start-experiment", [plan]) => {
+            let text = std::fs::read_to_string(plan).with_context(|| format!("start-experiment: reading {plan}"))?;
+            let name = Path::new(plan).file_name().map_or(plan.clone(), |n| n.to_string_lossy().into_owned());
+            serde_json::json!({ "cmd": "start-experiment", "plan_toml": text, "name": name })
+        }
+        (
+            "stop-experiment" | "start-recording" | "stop-recording" | "fail-safe" | "clear-fail-safe" | "shutdown",
+            [],
+        ) => serde_json::json!({ "cmd": command }),
         _ => bail!(
             "rig ctl {command} {}: unknown command or wrong arguments; use status, watch, set-law LAW [k=v ...], \
-             set-param k=v, fail-safe, clear-fail-safe, shutdown",
+             set-param k=v, start-experiment PLAN.toml, stop-experiment, start-recording, stop-recording, \
+             fail-safe, clear-fail-safe, shutdown",
             args.join(" ")
         ),
     })
@@ -58,8 +67,22 @@ pub fn human(reply: &serde_json::Value) -> String {
     }
     if reply.get("state").is_some() {
         let law = &reply["law"];
+        let experiment = match &reply["experiment"] {
+            serde_json::Value::Null => String::new(),
+            e => format!(" experiment {} step {}/{}", e["name"].as_str().unwrap_or(""), e["step"], e["steps"]),
+        };
+        let latency = match &reply["latency_us"] {
+            serde_json::Value::Null => String::new(),
+            l => format!(
+                " latency p99 {:.0} us max {:.0} us",
+                l["p99"].as_f64().unwrap_or(f64::NAN),
+                l["max"].as_f64().unwrap_or(f64::NAN)
+            ),
+        };
+        let recording = if reply["recording"] == true { "on" } else { "off" };
         return format!(
-            "{} cycle {} law {} current {:.4} A fail-safe {} overruns {} log drops {}",
+            "{} cycle {} law {} current {:.4} A fail-safe {} overruns {}{latency} log drops {} recording \
+             {recording}{experiment}",
             reply["state"].as_str().unwrap_or("?"),
             reply["cycle"],
             crate::experiment::law_label(

@@ -30,6 +30,20 @@ pub enum Request {
         /// The new value.
         value: f64,
     },
+    /// Run an experiment plan now (checked against the config first); it gets a log file of its own.
+    StartExperiment {
+        /// The plan, as TOML text (docs/experiments.md); `rig ctl` sends the file's contents.
+        plan_toml: String,
+        /// Where the plan came from, for messages (e.g. its file name).
+        #[serde(default)]
+        name: Option<String>,
+    },
+    /// Stop the experiment started from the socket; the rig goes back to its state before it.
+    StopExperiment {},
+    /// Write the log again (a new file).
+    StartRecording {},
+    /// Stop writing the log (the current file is closed, complete); the loop goes on.
+    StopRecording {},
     /// Force the fail-safe current; latched until `clear-fail-safe`.
     FailSafe {},
     /// Release the operator's fail-safe latch.
@@ -43,7 +57,8 @@ pub fn parse(line: &str) -> Result<Request, String> {
     let req: Request = serde_json::from_str(line.trim()).map_err(|e| {
         format!(
             "bad request: {e}; send one JSON object per line, e.g. {{\"cmd\":\"status\"}} (commands: status, set-law, \
-             set-param, fail-safe, clear-fail-safe, shutdown)"
+             set-param, start-experiment, stop-experiment, start-recording, stop-recording, fail-safe, \
+             clear-fail-safe, shutdown)"
         )
     })?;
     if let Request::SetParam { value, name } = &req {

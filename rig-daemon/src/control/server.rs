@@ -13,15 +13,19 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 use anyhow::{anyhow, bail, Context as _};
-use controllers::LawKind;
-use crossbeam_channel::Sender;
+use controllers::current_map::{CurrentMap, CurrentMapConfig};
+use controllers::{Law, LawKind};
+use sim_hal::{Excitation, SimRig};
 
 use super::protocol::{self, refusal, reply, Request, MAX_LINE};
 use super::ControlConfig;
 use crate::events::{Event, EventKind, LogMsg};
-use crate::log::LogSink;
-use crate::rt::{state, Shared};
-use crate::safety::FailCause;
+use crate::experiment::{Home, Schedule};
+use crate::log::{LogHandle, LogSink};
+use crate::rt::mailbox::{MailboxSender, RtRequest};
+use crate::rt::{experiment, state, Shared};
+use crate::safety::{FailCause, LimitsConfig};
+use crate::summary::Percentiles;
 
 /// Most clients served at once; more are told so and closed.
 const MAX_CLIENTS: usize = 16;
@@ -35,25 +39,53 @@ pub struct Server {
     done: Arc<AtomicUsize>,
 }
 
+/// What the control thread needs to build a plan for the running loop (off the RT thread).
+pub struct PlanContext {
+    /// Control period, ns.
+    pub period_ns: u64,
+    /// The config's limits (a plan's maps may not pass I_max).
+    pub limits: LimitsConfig,
+    /// The config's current map (steps without one use it; a plan returns to it).
+    pub current_map: CurrentMapConfig,
+    /// What prepares excitations and the excitation running now
+    /// ([`crate::backend::Backend::excitation_preparer`]); None: the backend has no generator.
+    pub preparer: Option<(SimRig, Excitation)>,
+}
+
+/// What the server is given.
+pub struct ServerParts {
+    /// The loop's shared state.
+    pub shared: Arc<Shared>,
+    /// The RT loop's mailbox.
+    pub mailbox: MailboxSender,
+    /// For operator events.
+    pub sink: LogSink,
+    /// Recording and experiment files.
+    pub log: LogHandle,
+    /// The law in force at start.
+    pub law: LawKind,
+    /// For start-experiment.
+    pub plans: PlanContext,
+}
+
 struct Ctx {
     shared: Arc<Shared>,
-    mailbox: Sender<LawKind>,
+    mailbox: MailboxSender,
     sink: LogSink,
+    log: LogHandle,
     law: Mutex<LawKind>,
     allowed: Vec<String>,
     clients: AtomicUsize,
+    plans: PlanContext,
+    /// Name of the plan started from the socket (for status).
+    experiment: Mutex<String>,
 }
 
 impl Server {
     /// Bind the socket (replacing a stale one, refusing a live one), set its mode and group, and
     /// start serving. `law` is the law in force at start.
-    pub fn start(
-        cfg: &ControlConfig,
-        shared: Arc<Shared>,
-        mailbox: Sender<LawKind>,
-        sink: LogSink,
-        law: LawKind,
-    ) -> anyhow::Result<Server> {
+    pub fn start(cfg: &ControlConfig, parts: ServerParts) -> anyhow::Result<Server> {
+        let ServerParts { shared, mailbox, sink, log, law, plans } = parts;
         let path = cfg.socket.clone();
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).with_context(|| format!("control socket: creating {}", dir.display()))?;
@@ -77,9 +109,12 @@ impl Server {
             shared,
             mailbox,
             sink,
+            log,
             law: Mutex::new(law),
             allowed: cfg.allowed_laws.clone(),
             clients: AtomicUsize::new(0),
+            plans,
+            experiment: Mutex::new(String::new()),
         });
         let done = Arc::new(AtomicUsize::new(0));
         let stop = Arc::clone(&done);
@@ -119,8 +154,16 @@ fn chgrp(path: &Path, group: &str) -> anyhow::Result<()> {
         .with_context(|| format!("control socket {}: giving it to group {group}", path.display()))
 }
 
+/// Free the plans the loop handed back (it must not free them itself).
+fn drain_retired(ctx: &Ctx) {
+    while let Ok(plan) = ctx.mailbox.retired.try_recv() {
+        drop(plan);
+    }
+}
+
 fn accept_loop(listener: UnixListener, ctx: Arc<Ctx>, done: Arc<AtomicUsize>) {
     while done.load(Ordering::Relaxed) == 0 {
+        drain_retired(&ctx);
         match listener.accept() {
             Ok((stream, _)) => {
                 if ctx.clients.fetch_add(1, Ordering::SeqCst) >= MAX_CLIENTS {
@@ -207,9 +250,67 @@ fn handle(ctx: &Ctx, uid: u32, line: &str) -> String {
             return refusal(e);
         }
     };
+    drain_retired(ctx);
     match req {
         Request::Status {} => reply(true, status(ctx)),
+        Request::SetLaw { .. } | Request::SetParam { .. } if experiment_running(ctx) => {
+            operator_event(ctx, uid, "law change during an experiment", false);
+            refusal("an experiment is running and sets the law; stop-experiment first")
+        }
         Request::SetLaw { law } => set_law(ctx, uid, law, "set-law"),
+        Request::StartExperiment { plan_toml, name } => {
+            let name = name.unwrap_or_else(|| "plan".into());
+            match start_experiment(ctx, &plan_toml, &name) {
+                Ok(v) => {
+                    operator_event(ctx, uid, "start-experiment", true);
+                    reply(true, v)
+                }
+                Err(e) => {
+                    operator_event(ctx, uid, "start-experiment", false);
+                    refusal(format!("start-experiment {name}: {e}"))
+                }
+            }
+        }
+        Request::StopExperiment {} => match ctx.shared.experiment.load(Ordering::Relaxed) {
+            experiment::SOCKET => match ctx.mailbox.requests.try_send(RtRequest::StopExperiment) {
+                Ok(()) => {
+                    operator_event(ctx, uid, "stop-experiment", true);
+                    reply(true, serde_json::json!({ "stopping": true, "applies": "at the next cycle boundary" }))
+                }
+                Err(_) => {
+                    operator_event(ctx, uid, "stop-experiment", false);
+                    refusal("stop-experiment: the loop has not taken the previous requests yet; retry")
+                }
+            },
+            experiment::RUN_PLAN => {
+                operator_event(ctx, uid, "stop-experiment", false);
+                refusal("stop-experiment: the run's own plan (rig run --experiment) ends the run; use shutdown")
+            }
+            _ => {
+                operator_event(ctx, uid, "stop-experiment", false);
+                refusal("stop-experiment: no experiment is running")
+            }
+        },
+        Request::StartRecording {} | Request::StopRecording {} => {
+            let on = matches!(req, Request::StartRecording {});
+            let op = if on { "start-recording" } else { "stop-recording" };
+            // Stopping: the request goes into the file it closes (after it, nothing is written).
+            if !on {
+                operator_event(ctx, uid, op, true);
+            }
+            match ctx.log.set_recording(on) {
+                Ok(file) => {
+                    if on {
+                        operator_event(ctx, uid, op, true);
+                    }
+                    reply(true, serde_json::json!({ "recording": on, "log_file": file }))
+                }
+                Err(e) => {
+                    operator_event(ctx, uid, op, false);
+                    refusal(format!("{op}: {e}"))
+                }
+            }
+        }
         Request::SetParam { name, value } => {
             let current = *ctx.law.lock().unwrap_or_else(|e| e.into_inner());
             match current.with_param(&name, value) {
@@ -251,13 +352,77 @@ fn set_law(ctx: &Ctx, uid: u32, law: LawKind, op: &'static str) -> String {
             ctx.allowed
         ));
     }
-    if ctx.mailbox.try_send(law).is_err() {
+    if ctx.mailbox.requests.try_send(RtRequest::SetLaw(law)).is_err() {
         operator_event(ctx, uid, op, false);
         return refusal(format!("{op}: the loop has not taken the previous changes yet (or is not running); retry"));
     }
     *ctx.law.lock().unwrap_or_else(|e| e.into_inner()) = law;
     operator_event(ctx, uid, op, true);
     reply(true, serde_json::json!({ "law": law, "applies": "at the next cycle boundary" }))
+}
+
+fn experiment_running(ctx: &Ctx) -> bool {
+    ctx.shared.experiment.load(Ordering::Relaxed) != experiment::NONE
+}
+
+/// Check and build the plan, give it a log file, hand it to the loop.
+fn start_experiment(ctx: &Ctx, text: &str, name: &str) -> anyhow::Result<serde_json::Value> {
+    if experiment_running(ctx) {
+        bail!("an experiment is already running; stop-experiment first");
+    }
+    let p = &ctx.plans;
+    let plan = crate::experiment::parse(text, name, &p.current_map)?;
+    if plan.steps.is_empty() {
+        bail!("the plan has no steps");
+    }
+    for step in &plan.steps {
+        let law = step.law.name();
+        if !ctx.allowed.is_empty() && !ctx.allowed.iter().any(|a| a == law) {
+            bail!(
+                "step {} (\"{}\") uses law {law}, not allowed on this rig (control.allowed_laws = {:?})",
+                step.index,
+                step.label,
+                ctx.allowed
+            );
+        }
+        if step.excitation.is_some() && p.preparer.is_none() {
+            bail!(
+                "step {} (\"{}\") sets an excitation, but this backend has no excitation generator; drive the \
+                 shaker from its own controller or leave the excitation out",
+                step.index,
+                step.label
+            );
+        }
+    }
+    let prepare = p.preparer.as_ref().map(|(rig, _)| move |e: &Excitation| rig.prepare_excitation(e.clone()));
+    let prep_ref = prepare.as_ref().map(|f| f as &dyn Fn(&Excitation) -> Result<_, _>);
+    let law = *ctx.law.lock().unwrap_or_else(|e| e.into_inner());
+    let home_exc = match (&p.preparer, &prepare) {
+        (Some((_, e)), Some(f)) => Some(f(e).map_err(|e| anyhow!("preparing the excitation to return to: {e}"))?),
+        _ => None,
+    };
+    let home = Home::new(
+        Law::new(law).map_err(|e| anyhow!("the law in force: {e}"))?,
+        CurrentMap::new(&p.current_map).map_err(|e| anyhow!("the config's current map: {e}"))?,
+        home_exc,
+    );
+    let schedule = Schedule::with_preparer(&plan, p.period_ns, &p.limits, prep_ref)?.with_home(home);
+    let steps = schedule.len();
+    let duration_s = plan.duration_s();
+    let json = serde_json::to_string(&plan).context("serialising the plan")?;
+    let file = ctx.log.begin_experiment(json, text.to_string()).ok().flatten();
+    ctx.mailbox
+        .requests
+        .try_send(RtRequest::StartExperiment(Box::new(schedule)))
+        .map_err(|_| anyhow!("the loop has not taken the previous requests yet (or is not running); retry"))?;
+    *ctx.experiment.lock().unwrap_or_else(|e| e.into_inner()) = name.to_string();
+    Ok(serde_json::json!({
+        "experiment": name,
+        "steps": steps,
+        "duration_s": duration_s,
+        "log_file": file,
+        "applies": "at the next cycle boundary",
+    }))
 }
 
 fn status(ctx: &Ctx) -> serde_json::Value {
@@ -274,6 +439,7 @@ fn status(ctx: &Ctx) -> serde_json::Value {
         c => FailCause::from_u8(c).map(|c| c.name()),
     };
     let law = *ctx.law.lock().unwrap_or_else(|e| e.into_inner());
+    let hists = ctx.log.histograms().filter(|(l, _)| l.count() > 0);
     serde_json::json!({
         "state": st,
         "cycle": s.progress.load(Ordering::Relaxed),
@@ -285,5 +451,23 @@ fn status(ctx: &Ctx) -> serde_json::Value {
         "fail_safe": cause,
         "operator_fail_safe": s.operator_fail_safe.load(Ordering::Relaxed),
         "log_dropped": ctx.sink.dropped(),
+        "recording": ctx.log.recording(),
+        "log_file": ctx.log.current_file(),
+        "log_unrecorded": ctx.log.unrecorded(),
+        "experiment": match s.experiment.load(Ordering::Relaxed) {
+            experiment::NONE => serde_json::Value::Null,
+            e => serde_json::json!({
+                "source": if e == experiment::SOCKET { "socket" } else { "run" },
+                "name": if e == experiment::SOCKET {
+                    ctx.experiment.lock().unwrap_or_else(|e| e.into_inner()).clone()
+                } else {
+                    String::new()
+                },
+                "step": s.experiment_step.load(Ordering::Relaxed),
+                "steps": s.experiment_steps.load(Ordering::Relaxed),
+            }),
+        },
+        "latency_us": hists.as_ref().map(|(l, _)| Percentiles::of(l)),
+        "exec_us": hists.as_ref().map(|(_, e)| Percentiles::of(e)),
     })
 }

@@ -9,7 +9,7 @@ mod schedule;
 mod spec;
 
 pub use plan::{law_label, load, parse, PlanError, MAX_PLAN_S, MAX_STEPS};
-pub use schedule::{cycle_at, Applied, Schedule, ScheduleError};
+pub use schedule::{cycle_at, Applied, Home, Schedule, ScheduleError};
 pub use spec::{PlanSpec, StepAnalysis, StepSpec};
 
 #[cfg(test)]

@@ -3,7 +3,7 @@
 
 use controllers::current_map::CurrentMap;
 use controllers::{Law, LawKind};
-use sim_hal::PreparedExcitation;
+use sim_hal::{Excitation, PreparedExcitation, SimError};
 
 use super::spec::PlanSpec;
 use crate::backend::Backend;
@@ -23,10 +23,33 @@ pub struct ScheduleError {
     pub message: String,
 }
 
+/// What the rig returns to when a plan started from the control socket ends or is stopped: the
+/// law in force before it, the config's current map and excitation (prepared, so the switch back
+/// allocates nothing either).
+pub struct Home {
+    law: Law,
+    map: CurrentMap,
+    excitation: Option<PreparedExcitation>,
+}
+
+impl Home {
+    /// Build the home state (off the RT thread).
+    pub fn new(law: Law, map: CurrentMap, excitation: Option<PreparedExcitation>) -> Home {
+        Home { law, map, excitation }
+    }
+}
+
+/// What prepares an excitation for an allocation-free switch (the backend, or a copy of its generator).
+pub type Prepare<'a> = dyn Fn(&Excitation) -> Result<PreparedExcitation, SimError> + 'a;
+
 /// The compiled plan.
 pub struct Schedule {
+    /// Cycle of the plan's time zero (0 for a plan that starts the run; the cycle it was taken in for
+    /// one started from the control socket).
+    base: u64,
     starts: Vec<u64>,
     end: u64,
+    home: Option<Home>,
     laws: Vec<Law>,
     maps: Vec<CurrentMap>,
     excitations: Vec<Option<PreparedExcitation>>,
@@ -57,8 +80,24 @@ impl Schedule {
         limits: &LimitsConfig,
         backend: Option<&Backend>,
     ) -> Result<Schedule, ScheduleError> {
+        match backend {
+            Some(b) => Self::with_preparer(plan, period_ns, limits, Some(&|e: &Excitation| b.prepare_excitation(e))),
+            None => Self::with_preparer(plan, period_ns, limits, None),
+        }
+    }
+
+    /// [`Schedule::new`] with what prepares the excitations given as a function (the control thread
+    /// holds a copy of the backend's generator, not the backend).
+    pub fn with_preparer(
+        plan: &PlanSpec,
+        period_ns: u64,
+        limits: &LimitsConfig,
+        prepare: Option<&Prepare<'_>>,
+    ) -> Result<Schedule, ScheduleError> {
         let n = plan.steps.len();
         let mut s = Schedule {
+            base: 0,
+            home: None,
             starts: Vec::with_capacity(n),
             end: cycle_at(plan.duration_s(), period_ns),
             laws: Vec::with_capacity(n),
@@ -80,8 +119,8 @@ impl Schedule {
                 )));
             }
             s.maps.push(map);
-            let prepared = match (&step.excitation, backend) {
-                (Some(e), Some(b)) => Some(b.prepare_excitation(e).map_err(|e| err(e.to_string()))?),
+            let prepared = match (&step.excitation, prepare) {
+                (Some(e), Some(p)) => Some(p(e).map_err(|e| err(e.to_string()))?),
                 _ => None,
             };
             s.excitations.push(prepared);
@@ -101,19 +140,52 @@ impl Schedule {
 
     /// Cycle at which the plan ends.
     pub fn end_cycle(&self) -> u64 {
-        self.end
+        self.base + self.end
     }
 
     /// Start cycle of step `i`.
     pub fn start_cycle(&self, i: usize) -> u64 {
-        self.starts[i]
+        self.base + self.starts[i]
+    }
+
+    /// Start the plan's clock at cycle `k` (a plan started while the loop runs). Before any step.
+    #[inline]
+    pub fn start_at(&mut self, k: u64) {
+        self.base = k;
+    }
+
+    /// Give the plan a state to return to when it ends or is stopped ([`Schedule::go_home`]).
+    pub fn with_home(mut self, home: Home) -> Schedule {
+        self.home = Some(home);
+        self
+    }
+
+    /// True once every step was applied and the plan's time is up at cycle `k`.
+    #[inline]
+    pub fn finished(&self, k: u64) -> bool {
+        self.next == self.starts.len() && k >= self.end_cycle()
+    }
+
+    /// Switch back to the home state, if the plan has one (swaps only, no allocation); the law now in
+    /// force if it changed.
+    #[inline]
+    pub fn go_home(&mut self, cycle: &mut Cycle, backend: &mut Backend) -> Option<LawKind> {
+        let home = self.home.as_mut()?;
+        let changed = (cycle.law().kind() != home.law.kind()).then_some(*home.law.kind());
+        cycle.set_law(home.law);
+        cycle.swap_current_map(&mut home.map);
+        if let Some(p) = home.excitation.as_mut() {
+            backend.switch_excitation(p);
+        }
+        self.home = None;
+        changed
     }
 
     /// The next step to apply before cycle `k`, if one is due. Call until `None`: a deadline skip can
     /// pass several starts at once, and each is applied (and logged) in order.
     #[inline]
     pub fn due(&self, k: u64) -> Option<usize> {
-        (self.next < self.starts.len() && self.starts[self.next] <= k).then_some(self.next)
+        (self.next < self.starts.len() && self.base + self.starts[self.next] <= k).then_some(self.next)
     }
 
     /// Steps applied so far.

@@ -14,6 +14,7 @@ use crossbeam_channel::{Receiver, TryRecvError};
 use prost::Message;
 
 use super::codec;
+use super::control::{CommandRx, LogCommand, LogHandle};
 use super::file::{Chan, Header, LogFile};
 use super::naming::file_path;
 use super::proto::rig::experiment_step::Phase;
@@ -55,6 +56,8 @@ pub struct LogStats {
     pub lost_after_error: u64,
     /// Files closed because of `rotate_bytes` or `rotate_s`.
     pub rotations: u64,
+    /// RT messages not written because recording was off (`rig ctl stop-recording`).
+    pub unrecorded: u64,
     /// Wake latency (woke - deadline) of the cycles received, ns. None without real-time timing.
     pub latency: Option<Histogram>,
     /// Execution time (end - woke) of the cycles received, ns. None without real-time timing.
@@ -70,9 +73,24 @@ pub(crate) struct Shared {
     write_errors: AtomicU64,
     lost_after_error: AtomicU64,
     rotations: AtomicU64,
+    pub(crate) unrecorded: AtomicU64,
     shutdown: AtomicBool,
     files: Mutex<Vec<PathBuf>>,
-    histograms: Mutex<Option<(Histogram, Histogram)>>,
+    pub(crate) histograms: Mutex<Option<(Histogram, Histogram)>>,
+    /// True while a file is being written (recording on and no write-error episode).
+    pub(crate) recording: AtomicBool,
+    /// The file being written.
+    pub(crate) current: Mutex<Option<PathBuf>>,
+}
+
+/// The step labels of an expanded plan (JSON), empty without one.
+fn step_labels(json: &str) -> Vec<String> {
+    match json.is_empty() {
+        true => Vec::new(),
+        false => serde_json::from_str::<crate::experiment::PlanSpec>(json)
+            .map(|p| p.steps.into_iter().map(|s| s.label).collect())
+            .unwrap_or_default(),
+    }
 }
 
 fn hist_option(h: &Histogram) -> Option<Histogram> {
@@ -93,6 +111,7 @@ impl Shared {
             write_errors: self.write_errors.load(Ordering::Relaxed),
             lost_after_error: self.lost_after_error.load(Ordering::Relaxed),
             rotations: self.rotations.load(Ordering::Relaxed),
+            unrecorded: self.unrecorded.load(Ordering::Relaxed),
             latency,
             exec,
         }
@@ -113,6 +132,7 @@ const DROP_REPORT: Duration = Duration::from_secs(1);
 pub struct Logger {
     shared: Arc<Shared>,
     thread: Option<JoinHandle<(Histogram, Histogram)>>,
+    commands: crossbeam_channel::Sender<LogCommand>,
 }
 
 impl Logger {
@@ -134,12 +154,18 @@ impl Logger {
         std::fs::create_dir_all(&cfg.dir).map_err(|error| LogError::CreateDir { path: cfg.dir.clone(), error })?;
         let shared = Arc::new(Shared::default());
         let (tx, rx) = crossbeam_channel::bounded(cfg.channel_capacity);
-        let mut worker = Worker::new(cfg.clone(), info, rx, shared.clone(), fault);
+        let (commands, ctl) = crossbeam_channel::bounded(4);
+        let mut worker = Worker::new(cfg.clone(), info, rx, shared.clone(), fault, ctl);
         worker.open("start", None).map_err(|(path, reason)| LogError::Open { path, reason })?;
         let thread =
             std::thread::Builder::new().name("rig-log".into()).spawn(move || worker.run()).map_err(LogError::Spawn)?;
         let sink = LogSink::new(tx, shared.dropped.clone());
-        Ok((Logger { shared, thread: Some(thread) }, sink))
+        Ok((Logger { shared, thread: Some(thread), commands }, sink))
+    }
+
+    /// A handle for the control socket: recording on/off, experiments, live figures.
+    pub fn handle(&self) -> LogHandle {
+        LogHandle::new(self.commands.clone(), self.shared.clone())
     }
 
     /// Live counters, from any thread. The histograms are as of the last flush.
@@ -195,6 +221,11 @@ struct Worker {
     rx: Receiver<LogMsg>,
     shared: Arc<Shared>,
     fault: Option<Arc<AtomicBool>>,
+    ctl: CommandRx,
+    /// Recording switched off by the operator: no file, messages counted as unrecorded.
+    paused: bool,
+    /// The experiment in `info` was started from the control socket: its end closes its file.
+    live_experiment: bool,
     zstd_level: u32,
     chunk_size: u64,
     start: Instant,
@@ -222,6 +253,7 @@ impl Worker {
         rx: Receiver<LogMsg>,
         shared: Arc<Shared>,
         fault: Option<Arc<AtomicBool>>,
+        ctl: CommandRx,
     ) -> Worker {
         let now = Instant::now();
         // Uncompressed chunk target: 1 MiB, or less when files are small (rotation happens at a chunk
@@ -230,14 +262,12 @@ impl Worker {
             0 => 1 << 20,
             b => (b / 2).clamp(4096, 1 << 20),
         };
-        let step_labels = match info.experiment_json.is_empty() {
-            true => Vec::new(),
-            false => serde_json::from_str::<crate::experiment::PlanSpec>(&info.experiment_json)
-                .map(|p| p.steps.into_iter().map(|s| s.label).collect())
-                .unwrap_or_default(),
-        };
+        let step_labels = step_labels(&info.experiment_json);
         Worker {
             step_labels,
+            ctl,
+            paused: false,
+            live_experiment: false,
             zstd_level: cfg.zstd_level as u32,
             chunk_size,
             cfg,
@@ -266,6 +296,9 @@ impl Worker {
         loop {
             // Read the flag before draining: whatever was queued before finish() set it gets written.
             let stopping = self.shared.shutdown.load(Ordering::SeqCst);
+            while let Ok(c) = self.ctl.try_recv() {
+                self.command(c);
+            }
             let mut empty = false;
             for _ in 0..BATCH {
                 match self.rx.try_recv() {
@@ -288,6 +321,7 @@ impl Worker {
         if let Some(f) = self.file.take() {
             self.close(f);
         }
+        self.publish_file();
         // Anything a still-running RT thread pushed after the last drain is not in a file: count it as
         // dropped (once the receiver is gone, push() counts its own drops).
         let late = self.rx.try_iter().count() as u64;
@@ -378,6 +412,14 @@ impl Worker {
                 codec::log(t_ns, level, text).encode(&mut self.buf).expect("a Vec grows");
                 self.write(Chan::Events, cycle, t_ns);
                 self.count_pending();
+                if self.live_experiment {
+                    // The experiment's file ends with it; the run goes on in a file without a plan.
+                    self.live_experiment = false;
+                    self.info.experiment_json.clear();
+                    self.info.experiment_toml.clear();
+                    self.step_labels.clear();
+                    self.rotate(if completed { "experiment complete" } else { "experiment stopped" }.into());
+                }
             }
             LogMsg::Params { cycle, t_ns, law } => {
                 self.last_params = Some((cycle, t_ns, law));
@@ -416,6 +458,10 @@ impl Worker {
     }
 
     fn lost(&mut self, cycle: u64) {
+        if self.paused {
+            self.shared.unrecorded.fetch_add(1, Ordering::Relaxed);
+            return;
+        }
         self.shared.lost_after_error.fetch_add(1, Ordering::Relaxed);
         if let Some(f) = self.failure.as_mut() {
             f.lost += 1;
@@ -436,7 +482,7 @@ impl Worker {
                 self.note(Level::Warning, format!("dropped {n} records (channel full)"));
             }
         }
-        if self.failure.is_some() {
+        if self.failure.is_some() && !self.paused {
             if !last && now >= self.failure.as_ref().map_or(now, |f| f.next_retry) {
                 self.retry();
             }
@@ -493,10 +539,82 @@ impl Worker {
         }
     }
 
+    /// Tell the control socket which file is being written.
+    fn publish_file(&self) {
+        let path = self.file.as_ref().map(|f| f.path.clone());
+        self.shared.recording.store(path.is_some(), Ordering::Relaxed);
+        *self.shared.current.lock().unwrap_or_else(|e| e.into_inner()) = path;
+    }
+
+    /// Carry out a command of the control socket and answer it.
+    fn command(&mut self, c: LogCommand) {
+        // What was queued before the command was sent belongs to the file before it (the
+        // operator's own request event among it); the channel is bounded, so this ends.
+        for _ in 0..self.rx.len() {
+            match self.rx.try_recv() {
+                Ok(msg) => self.handle(msg),
+                Err(_) => break,
+            }
+        }
+        let (answer, ack) = match c {
+            LogCommand::Recording { on: false, ack } => {
+                if let Some(f) = self.file.take() {
+                    let path = f.path.clone();
+                    self.note(Level::Info, "recording stopped (control socket)".into());
+                    if self.close(f) {
+                        eprintln!("rig: recording stopped; {} is complete", path.display());
+                    }
+                }
+                // A write-error episode ends here too: nothing is retried until recording starts.
+                self.failure = None;
+                self.paused = true;
+                (Ok(None), ack)
+            }
+            LogCommand::Recording { on: true, ack } => {
+                if self.paused {
+                    self.paused = false;
+                    if let Err((path, e)) = self.open("recording started (control socket)", None) {
+                        self.episode(path, e, (0, None));
+                    }
+                }
+                (self.current_or_error(), ack)
+            }
+            LogCommand::Experiment { json, toml, ack } => {
+                self.step_labels = step_labels(&json);
+                self.info.experiment_json = json;
+                self.info.experiment_toml = toml;
+                self.live_experiment = true;
+                if self.paused {
+                    self.paused = false;
+                    if let Err((path, e)) = self.open("experiment started (control socket)", None) {
+                        self.episode(path, e, (0, None));
+                    }
+                } else if self.file.is_some() {
+                    self.rotate("experiment started (control socket)".into());
+                }
+                // In a write-error episode the retry opens a file with the plan's metadata.
+                (self.current_or_error(), ack)
+            }
+        };
+        self.publish_file();
+        let _ = ack.send(answer);
+    }
+
+    fn current_or_error(&self) -> Result<Option<PathBuf>, String> {
+        match (&self.file, &self.failure) {
+            (Some(f), _) => Ok(Some(f.path.clone())),
+            (None, Some(e)) => {
+                Err(format!("the log cannot be written ({}); retrying every {} s", e.error, RETRY.as_secs()))
+            }
+            (None, None) => Ok(None),
+        }
+    }
+
     fn rotate(&mut self, why: String) {
         let Some(old) = self.file.take() else { return };
         let old_path = old.path.clone();
         if !self.close(old) {
+            self.publish_file();
             return;
         }
         self.shared.rotations.fetch_add(1, Ordering::Relaxed);
@@ -513,6 +631,7 @@ impl Worker {
     /// The current file failed (`extra` RT messages lost besides its unflushed ones, at `cycle`).
     fn fail(&mut self, error: String, extra: u64, cycle: u64) {
         let Some(f) = self.file.take() else { return };
+        self.publish_file();
         let path = f.path.clone();
         let (lost, first) = f.abandon();
         self.episode(path, error, (lost + extra, first.or((extra > 0).then_some(cycle))));
@@ -584,6 +703,7 @@ impl Worker {
                 self.files_opened += 1;
                 self.shared.files.lock().unwrap_or_else(|e| e.into_inner()).push(path);
                 self.file = Some(f);
+                self.publish_file();
                 self.last_flush = Instant::now();
                 if let Some((cycle, t_ns, law)) = self.last_params {
                     codec::params(cycle, t_ns, &law).encode(&mut self.buf).expect("a Vec grows");

@@ -9,6 +9,7 @@
 mod bench;
 mod codec;
 mod config;
+mod control;
 mod error;
 mod file;
 mod logger;
@@ -21,6 +22,7 @@ pub mod synthetic;
 pub use bench::bench_throughput;
 pub use codec::{event_text, law_text};
 pub use config::LogConfig;
+pub use control::LogHandle;
 pub use error::LogError;
 pub use logger::{LogStats, Logger, RunInfo};
 pub use reader::{

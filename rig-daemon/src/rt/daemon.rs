@@ -115,9 +115,15 @@ pub fn run(opts: &RunOptions) -> anyhow::Result<Outcome> {
         realtime: false,
     };
     let (setup_tx, setup_rx) = crossbeam_channel::bounded::<Report>(1);
-    // Operator law changes: validated by the control thread, taken by the RT loop with try_recv.
-    let (law_tx, law_rx) = crossbeam_channel::bounded::<controllers::LawKind>(8);
+    // Operator requests: validated and built by the control thread, taken by the RT loop with try_recv.
+    let (mail_tx, mail_rx) = super::mailbox::mailbox(8);
     let initial_law = *cycle.law().kind();
+    let plans = crate::control::server::PlanContext {
+        period_ns,
+        limits: cfg.cycle.limits,
+        current_map: cfg.cycle.current_map.clone(),
+        preparer: backend.excitation_preparer(),
+    };
     let (go_tx, go_rx) = crossbeam_channel::bounded::<Option<LogSink>>(1);
     let thread_shared = Arc::clone(&shared);
     let stack = (cfg.rt.stack_prefault_bytes + (256 << 10)).max(512 << 10);
@@ -140,7 +146,7 @@ pub fn run(opts: &RunOptions) -> anyhow::Result<Outcome> {
                 &thread_shared,
                 None,
                 schedule.as_mut(),
-                Some(&law_rx),
+                Some(&mail_rx),
             );
             drop(dma_guard);
             Some(r)
@@ -192,13 +198,15 @@ pub fn run(opts: &RunOptions) -> anyhow::Result<Outcome> {
         (None, LogSink::disabled())
     };
     let control = if cfg.control.enabled {
-        match crate::control::server::Server::start(
-            &cfg.control,
-            Arc::clone(&shared),
-            law_tx,
-            sink.clone(),
-            initial_law,
-        ) {
+        let parts = crate::control::server::ServerParts {
+            shared: Arc::clone(&shared),
+            mailbox: mail_tx,
+            sink: sink.clone(),
+            log: logger.as_ref().map_or_else(crate::log::LogHandle::disabled, Logger::handle),
+            law: initial_law,
+            plans,
+        };
+        match crate::control::server::Server::start(&cfg.control, parts) {
             Ok(s) => Some(s),
             Err(e) => {
                 let _ = go_tx.send(None);
@@ -273,6 +281,7 @@ fn log_summary(enabled: bool, stats: Option<&LogStats>, sink_dropped: u64) -> Lo
             write_errors: s.write_errors,
             lost_after_error: s.lost_after_error,
             rotations: s.rotations,
+            unrecorded: s.unrecorded,
         },
         None => LogSummary { enabled, dropped: sink_dropped, ..Default::default() },
     }

@@ -15,10 +15,11 @@
 
 pub mod clock;
 pub mod daemon;
+pub mod mailbox;
 pub mod os;
 pub mod overrun;
 
-use std::sync::atomic::{AtomicBool, AtomicU64, AtomicU8, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, AtomicU8, AtomicUsize, Ordering};
 use std::sync::Arc;
 
 use hal::{Command, Rig};
@@ -32,7 +33,8 @@ use crate::histogram::Histogram;
 use crate::log::LogSink;
 use crate::record::{Record, Timing};
 use crate::safety::{FailCause, SafetyEvent};
-use controllers::{Law, LawKind};
+use controllers::Law;
+use mailbox::{Mailbox, RtRequest};
 use overrun::{missed_deadlines, OverrunPolicy};
 
 /// Loop states published in [`Shared::state`].
@@ -71,6 +73,22 @@ pub struct Shared {
     pub current_bits: AtomicU64,
     /// The fail-safe cause of the last cycle (`FailCause as u8`, 0 = none).
     pub fail_safe_cause: AtomicU8,
+    /// One of [`experiment`]: whether a plan runs and who started it.
+    pub experiment: AtomicU8,
+    /// Steps of the running plan applied so far (the current step is this minus one).
+    pub experiment_step: AtomicU32,
+    /// Steps in the running plan.
+    pub experiment_steps: AtomicU32,
+}
+
+/// Experiment states published in [`Shared::experiment`].
+pub mod experiment {
+    /// No plan runs.
+    pub const NONE: u8 = 0;
+    /// The run's own plan (`rig run --experiment`); the run ends with it.
+    pub const RUN_PLAN: u8 = 1;
+    /// A plan started from the control socket; the rig goes back to its state before it at the end.
+    pub const SOCKET: u8 = 2;
 }
 
 /// Called on the RT thread after every cycle with the number of cycles executed (instrumentation
@@ -312,6 +330,39 @@ impl Out<'_> {
     }
 }
 
+/// Hand a plan back to the control thread to be freed there; if the channel is full, keep it for the
+/// next cycle (one slot; a second would be freed here, which the channel's depth rules out).
+#[inline]
+fn retire(mb: &Mailbox, slot: &mut Option<Box<Schedule>>, plan: Box<Schedule>) {
+    if let Err(e) = mb.retired.try_send(plan) {
+        if slot.is_none() {
+            *slot = Some(e.into_inner());
+        }
+    }
+}
+
+/// End a plan started from the socket at cycle `k`: back to the state before it, logged.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn end_plan(
+    plan: &mut Schedule,
+    k: u64,
+    t_ns: u64,
+    completed: bool,
+    cycle: &mut Cycle,
+    backend: &mut Backend,
+    sink: &LogSink,
+    out: &mut Out<'_>,
+    law_id: &mut u8,
+) {
+    sink.push(LogMsg::PlanEnd { index: plan.applied() as u32, cycle: k, t_ns, completed });
+    if let Some(law) = plan.go_home(cycle, backend) {
+        *law_id = law.id();
+        sink.push(LogMsg::Params { cycle: k, t_ns, law });
+        out.event(k, t_ns, EventKind::LawChanged(law));
+    }
+}
+
 /// Run the cycle against the backend on the calling thread until stopped; then write the fail-safe
 /// current (the last write) and push a `Stopping` event. Allocates nothing once running.
 // Each argument is a distinct input the RT thread owns or shares; a struct would only hide that.
@@ -324,7 +375,7 @@ pub fn run_loop(
     shared: &Shared,
     hook: Option<CycleHook>,
     mut schedule: Option<&mut Schedule>,
-    mailbox: Option<&crossbeam_channel::Receiver<LawKind>>,
+    mailbox: Option<&Mailbox>,
 ) -> LoopReport {
     let period = backend.period_ns();
     let mut rep = LoopReport::new(period);
@@ -346,6 +397,13 @@ pub fn run_loop(
     let mut t_ns: u64 = 0;
     let mut hal_failing: u64 = 0;
     let mut write_failed = false;
+    // A plan started from the control socket, and one waiting to go back to be freed.
+    let mut live: Option<Box<Schedule>> = None;
+    let mut retiring: Option<Box<Schedule>> = None;
+    if let Some(s) = schedule.as_deref() {
+        shared.experiment_steps.store(s.len() as u32, Ordering::Relaxed);
+        shared.experiment.store(experiment::RUN_PLAN, Ordering::Relaxed);
+    }
     let stopped_by = loop {
         let sig = shared.stop.load(Ordering::Relaxed);
         if sig != 0 {
@@ -374,9 +432,49 @@ pub fn run_loop(
         while let Some(ev) = backend.take_fault_event() {
             out.event(k, t_ns, ev);
         }
+        // Operator requests (validated and built by the control thread), whole, at this cycle boundary.
+        if let Some(mb) = mailbox {
+            while let Ok(req) = mb.requests.try_recv() {
+                match req {
+                    RtRequest::SetLaw(kind) => {
+                        if let Ok(law) = Law::new(kind) {
+                            cycle.set_law(law);
+                            law_id = kind.id();
+                            rep.law_names[law_id as usize % SLOTS] = kind.name();
+                            sink.push(LogMsg::Params { cycle: k, t_ns, law: kind });
+                            out.event(k, t_ns, EventKind::LawChanged(kind));
+                        }
+                    }
+                    RtRequest::StartExperiment(mut plan) => {
+                        // The control thread refuses a second plan; one that raced in is handed back.
+                        if live.is_some() || schedule.is_some() {
+                            retire(mb, &mut retiring, plan);
+                        } else {
+                            plan.start_at(k);
+                            shared.experiment_step.store(0, Ordering::Relaxed);
+                            shared.experiment_steps.store(plan.len() as u32, Ordering::Relaxed);
+                            shared.experiment.store(experiment::SOCKET, Ordering::Relaxed);
+                            live = Some(plan);
+                        }
+                    }
+                    RtRequest::StopExperiment => {
+                        if let Some(mut plan) = live.take() {
+                            end_plan(&mut plan, k, t_ns, false, cycle, backend, sink, &mut out, &mut law_id);
+                            rep.law_names[law_id as usize % SLOTS] = cycle.law().kind().name();
+                            shared.experiment.store(experiment::NONE, Ordering::Relaxed);
+                            retire(mb, &mut retiring, plan);
+                        }
+                    }
+                }
+            }
+            // A plan that could not go back last cycle (the channel was full) tries again.
+            if let Some(plan) = retiring.take() {
+                retire(mb, &mut retiring, plan);
+            }
+        }
         // Experiment steps due at this cycle: switched after the read (the sample closes the old
         // step) and before the law decides (the cycle is the new step's first).
-        if let Some(s) = schedule.as_deref_mut() {
+        for s in [schedule.as_deref_mut(), live.as_deref_mut()].into_iter().flatten() {
             let mut emit = |m: LogMsg| match m {
                 LogMsg::Event(e) => out.event(e.cycle, e.t_ns, e.kind),
                 m => {
@@ -387,16 +485,15 @@ pub fn run_loop(
                 law_id = law.id();
                 rep.law_names[law_id as usize % SLOTS] = law.name();
             }
+            shared.experiment_step.store(s.applied() as u32, Ordering::Relaxed);
         }
-        // Operator law changes (validated by the control thread), whole, at this cycle boundary.
-        if let Some(mb) = mailbox {
-            while let Ok(kind) = mb.try_recv() {
-                if let Ok(law) = Law::new(kind) {
-                    cycle.set_law(law);
-                    law_id = kind.id();
-                    rep.law_names[law_id as usize % SLOTS] = kind.name();
-                    sink.push(LogMsg::Params { cycle: k, t_ns, law: kind });
-                    out.event(k, t_ns, EventKind::LawChanged(kind));
+        if live.as_ref().is_some_and(|p| p.finished(k)) {
+            if let Some(mut plan) = live.take() {
+                end_plan(&mut plan, k, t_ns, true, cycle, backend, sink, &mut out, &mut law_id);
+                rep.law_names[law_id as usize % SLOTS] = cycle.law().kind().name();
+                shared.experiment.store(experiment::NONE, Ordering::Relaxed);
+                if let Some(mb) = mailbox {
+                    retire(mb, &mut retiring, plan);
                 }
             }
         }
@@ -454,7 +551,9 @@ pub fn run_loop(
             overruns: rep.overruns,
             missed: rep.missed,
         };
-        sink.push(LogMsg::Cycle(Record::new(k, sample.as_ref(), law_id, &o, external), timing));
+        let mut record = Record::new(k, sample.as_ref(), law_id, &o, external);
+        record.write_failed = write_failed;
+        sink.push(LogMsg::Cycle(record, timing));
         rep.latency.record(timing.latency_ns());
         rep.exec.record(timing.exec_ns() as i64);
         rep.cycles += 1;
@@ -519,6 +618,10 @@ pub fn run_loop(
         rep.steps = Some((s.applied(), s.len(), completed));
         sink.push(LogMsg::PlanEnd { index: s.applied() as u32, cycle: k, t_ns, completed });
     }
+    if let Some(s) = live.as_deref() {
+        sink.push(LogMsg::PlanEnd { index: s.applied() as u32, cycle: k, t_ns, completed: false });
+    }
+    shared.experiment.store(experiment::NONE, Ordering::Relaxed);
     rep.sim_time_ns = backend.sim_time_ns();
     // The fail-safe current is the last thing the HAL sees.
     rep.final_write_ok = backend.write(&Command { current: cfg.fail_safe_a, shaker: None }).is_ok();
