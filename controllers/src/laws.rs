@@ -33,20 +33,27 @@ pub enum LawKind {
         #[serde(default = "gamma_default")]
         gamma: f64,
     },
-    /// On-off skyhook, 1-DOF form (eq. 1-19): zeta_max when x' (x' - y') >= 0, else beta zeta_max.
+    /// On-off skyhook: zeta_max when x' (x' - y') >= 0, else beta zeta_max. On the 1-DOF bed this is
+    /// eq. 1-19 (y' the base). On a 2-DOF rig it is eq. 1-18, x2' (x2' - x1') >= 0, with no change but what
+    /// the states hold: `v_mass` = x2' (sprung), `v_base` = x1' (unsprung), `v_rel` = x2' - x1'; eq. 1-18's
+    /// off state is 0, i.e. beta = 0. The test is on the hysteresis signs (never 0), so the equation's
+    /// boundary x2' (x2' - x1') = 0 falls on the side the last sign change left.
     Skyhook {
         /// Low-state fraction beta, in [0, 1].
         #[serde(default)]
         beta: f64,
     },
-    /// On-off groundhook (eq. 1-20), with the base (or unsprung mass) velocity as x1':
-    /// beta zeta_max when x1' (x2' - x1') >= 0, else zeta_max.
+    /// On-off groundhook (eq. 1-20, written for 2-DOF): beta zeta_max when x1' (x2' - x1') >= 0, else
+    /// zeta_max, with x1' = `v_base`: the unsprung mass on a 2-DOF rig, the base on the 1-DOF bed, and
+    /// x2' - x1' = `v_rel`. Eq. 1-20's low state is 0, i.e. beta = 0.
     Groundhook {
         /// Low-state fraction beta, in [0, 1].
         #[serde(default)]
         beta: f64,
     },
-    /// Limited relative displacement (eq. 1-26): zeta_max when |x_r| >= delta, else beta zeta_max.
+    /// Limited relative displacement (eq. 1-26): zeta_max when |x_r| >= delta, else beta zeta_max, with
+    /// x_r = x2 - x1 (sprung minus unsprung) on a 2-DOF rig, x - y on the 1-DOF bed; offset-removed, so
+    /// the static deflection under the sprung mass's weight does not count against delta.
     Lrd {
         /// Threshold delta, m (> 0).
         delta_m: f64,
@@ -332,6 +339,74 @@ mod tests {
         assert_eq!(decide(k, s(-2e-3)).fraction, 1.0);
         assert_eq!(decide(k, s(0.5e-3)).fraction, 0.3);
         assert_eq!(decide(k, s(-0.99e-3)).branch, Branch::Low);
+    }
+
+    /// States of a 2-DOF quarter car from its sprung (x2) and unsprung (x1) positions and velocities, with
+    /// plain signs (the estimator's truth path).
+    fn two_dof(x2: f64, x1: f64, v2: f64, v1: f64) -> States {
+        crate::truth_states(0, x2 - x1, v2 - v1, v2, v1)
+    }
+
+    #[test]
+    fn two_dof_forms_follow_eqs_1_18_1_20_1_26() {
+        // The laws against their equations evaluated on the raw 2-DOF quantities, over seeded random
+        // states spanning body bounce (x2' and x1' alike) and wheel hop (|x1'| >> |x2'|).
+        let (beta, delta) = (0.25, 4e-3);
+        let mut sky = Law::new(LawKind::Skyhook { beta }).unwrap();
+        let mut ground = Law::new(LawKind::Groundhook { beta }).unwrap();
+        let mut lrd = Law::new(LawKind::Lrd { delta_m: delta, beta }).unwrap();
+        let mut rng = crate::rng::SplitMix64::new(118);
+        let mut fired = [[0usize; 2]; 3];
+        for _ in 0..20_000 {
+            let v1 = rng.normal() * 0.3;
+            let v2 = if rng.unit() < 0.5 { v1 + rng.normal() * 0.05 } else { rng.normal() * 0.05 };
+            let (x1, x2) = (rng.normal() * 5e-3, rng.normal() * 5e-3);
+            let s = two_dof(x2, x1, v2, v1);
+            // eq. 1-18: zeta_max when x2' (x2' - x1') >= 0, else the off state.
+            let want = if v2 * (v2 - v1) >= 0.0 { (1.0, Branch::Max) } else { (beta, Branch::Low) };
+            let got = sky.decide(&s);
+            assert_eq!((got.fraction, got.branch), want, "skyhook at x2' {v2}, x1' {v1}");
+            fired[0][(want.1 == Branch::Max) as usize] += 1;
+            // eq. 1-20: off when x1' (x2' - x1') >= 0, else zeta_max.
+            let want = if v1 * (v2 - v1) >= 0.0 { (beta, Branch::Low) } else { (1.0, Branch::Max) };
+            let got = ground.decide(&s);
+            assert_eq!((got.fraction, got.branch), want, "groundhook at x2' {v2}, x1' {v1}");
+            fired[1][(want.1 == Branch::Max) as usize] += 1;
+            // eq. 1-26: zeta_max when |x2 - x1| >= delta.
+            let want = if (x2 - x1).abs() >= delta { (1.0, Branch::Max) } else { (beta, Branch::Low) };
+            let got = lrd.decide(&s);
+            assert_eq!((got.fraction, got.branch), want, "lrd at x2 {x2}, x1 {x1}");
+            fired[2][(want.1 == Branch::Max) as usize] += 1;
+        }
+        // Every branch of every law was exercised, many times.
+        assert!(fired.iter().flatten().all(|&n| n > 1000), "{fired:?}");
+    }
+
+    #[test]
+    fn two_dof_cases_by_hand() {
+        let sky = LawKind::Skyhook { beta: 0.0 };
+        let ground = LawKind::Groundhook { beta: 0.0 };
+        // Wheel hop: body rising slowly (x2' = 0.01), wheel rising fast (x1' = 0.3): x2' - x1' < 0.
+        // Skyhook: x2' (x2' - x1') = 0.01 * -0.29 < 0 -> off (a damper force would push the body up).
+        // Groundhook: x1' (x2' - x1') = 0.3 * -0.29 < 0 -> zeta_max (damping resists the wheel).
+        let hop = two_dof(0.0, 0.0, 0.01, 0.3);
+        assert_eq!(decide(sky, hop), Demand { fraction: 0.0, branch: Branch::Low });
+        assert_eq!(decide(ground, hop), Demand { fraction: 1.0, branch: Branch::Max });
+        // Body bounce: body rising (0.2), wheel still (0): skyhook 0.2 * 0.2 >= 0 -> zeta_max; groundhook
+        // x1' = 0 -> product 0 >= 0 -> off.
+        let bounce = two_dof(0.0, 0.0, 0.2, 0.0);
+        assert_eq!(decide(sky, bounce), Demand { fraction: 1.0, branch: Branch::Max });
+        assert_eq!(decide(ground, bounce), Demand { fraction: 0.0, branch: Branch::Low });
+        // Wheel falling away under a falling body: x2' = -0.1, x1' = -0.4, x2' - x1' = 0.3.
+        // Skyhook -0.1 * 0.3 < 0 -> off; groundhook -0.4 * 0.3 < 0 -> zeta_max.
+        let fall = two_dof(0.0, 0.0, -0.1, -0.4);
+        assert_eq!(decide(sky, fall).branch, Branch::Low);
+        assert_eq!(decide(ground, fall).branch, Branch::Max);
+        // LRD on the suspension stroke x2 - x1, not on either position: both masses 10 mm up, stroke 0.
+        let lrd = LawKind::Lrd { delta_m: 5e-3, beta: 0.1 };
+        assert_eq!(decide(lrd, two_dof(0.010, 0.010, 0.0, 0.0)).branch, Branch::Low);
+        assert_eq!(decide(lrd, two_dof(0.004, -0.002, 0.0, 0.0)).branch, Branch::Max);
+        assert_eq!(decide(lrd, two_dof(-0.003, 0.0015, 0.0, 0.0)).fraction, 0.1);
     }
 
     #[test]

@@ -10,10 +10,13 @@
 
 pub mod averaging;
 pub mod current_map;
+pub mod damper_map;
 pub mod error;
 pub mod estimator;
 pub mod filters;
+pub mod fuzzy;
 pub mod laws;
+mod rng;
 pub mod shaping;
 mod states;
 
@@ -25,3 +28,9 @@ pub use states::{Branch, Demand, States};
 pub use current_map::{CurrentMap, CurrentMapConfig, DamperTable};
 pub use estimator::{truth_states, Estimator, EstimatorConfig, EstimatorKind};
 pub use shaping::{ShapingConfig, ShapingFilter};
+
+// The hybrid neuro-fuzzy law (thesis 6.2).
+pub use fuzzy::{FuzzyConfig, FuzzyInputs, FuzzyLaw};
+
+// Damper forward/inverse maps (thesis 2.3).
+pub use damper_map::{DamperMap, DamperMapConfig, DamperMapKind, ForceGrid, Inverse, Saturation};
