@@ -36,6 +36,13 @@
 //! state, so `read` and [`SimRig::truth`] evaluate no force law; `read` converts each sensor with one
 //! normal draw (sensor and DAQ noise combined) and a few precomputed multiply-adds.
 //! `cargo run -p sim-hal --release --example plant_speed` measures simulated seconds per wall second.
+//!
+//! # The 2-DOF quarter car
+//! [`QuarterCarRig`] ([`quarter_car`], plant in [`plant::quarter_car`]) is the thesis's quarter car
+//! (eq. 1-5 to 1-7) with the same dampers, driver, sensors and excitation (the road under the tyre),
+//! integrated by plain stage-by-stage RK4 at the same sub-step; `docs/quarter-car.md` has the model,
+//! the `quarter-car-table17` preset and the study of thesis 6.2
+//! (`cargo run -p sim-hal --release --example quarter_car_study`).
 
 #![warn(missing_docs)]
 
@@ -48,6 +55,7 @@ mod fast_tanh;
 pub mod faults;
 mod noise;
 pub mod plant;
+pub mod quarter_car;
 pub mod sensors;
 
 #[cfg(test)]
@@ -62,7 +70,8 @@ pub use error::SimError;
 pub use excitation::{BaseMotion, Excitation};
 use faults::Faults;
 pub use faults::{FaultConfig, FaultKind, FaultSignal, FaultTransition, RandomFaults};
-pub use plant::PlantConfig;
+pub use plant::{PlantConfig, QuarterCarConfig, QuarterCarResponse};
+pub use quarter_car::{QuarterCarRig, QuarterCarSimConfig, QuarterCarTruth};
 pub use sensors::{AccelerometerConfig, DaqConfig, LoadCellConfig, SensorsConfig, StringPotConfig};
 
 use damper::Damper;

@@ -27,6 +27,7 @@
 mod bouc_wen;
 pub(crate) mod linear;
 mod mr;
+pub mod quarter_car;
 
 use serde::{Deserialize, Serialize};
 
@@ -36,6 +37,7 @@ use crate::damper::NonlinearForce;
 use crate::error::{positive, SimError};
 use crate::excitation::BaseDrive;
 use linear::{Bed, LinearCache};
+pub use quarter_car::{QuarterCarConfig, QuarterCarResponse, QUARTER_CAR_PRESETS};
 
 /// The bed: sprung mass on a spring, excited through the base.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -7,6 +7,7 @@ mod dampers;
 mod fast_models;
 mod faults;
 mod physics;
+mod quarter_car;
 mod sensors;
 mod switching;
 
