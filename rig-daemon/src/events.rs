@@ -33,8 +33,18 @@ pub enum EventKind {
     },
     /// A safety transition (fail-safe entered or left, clamping).
     Safety(SafetyEvent),
-    /// The HAL returned an error.
+    /// The HAL returned an error (the first of an episode, a different one, or a repeat a second
+    /// later: see `hal_events`).
     Hal(HalError),
+    /// A run of cycles with HAL errors ended (this cycle read and wrote without one).
+    HalRecovered {
+        /// Cycles with an error in the episode.
+        failed_cycles: u64,
+        /// Errors in it (a cycle can fail its read and its write).
+        errors: u64,
+        /// Of those, not logged as events (identical repeats within a second).
+        suppressed: u64,
+    },
     /// A cycle ended after the next deadline; `missed` deadlines were skipped.
     Overrun {
         /// Deadlines skipped.
@@ -98,7 +108,7 @@ impl EventKind {
             EventKind::Started { realtime: true } | EventKind::LawChanged(_) | EventKind::Stopping { .. } => {
                 Level::Info
             }
-            EventKind::Started { realtime: false } => Level::Warning,
+            EventKind::Started { realtime: false } | EventKind::HalRecovered { .. } => Level::Warning,
             EventKind::Safety(SafetyEvent::Leave) => Level::Info,
             EventKind::Safety(SafetyEvent::Enter(FailCause::EstimatorSettling)) => Level::Info,
             EventKind::Safety(_) | EventKind::Overrun { .. } | EventKind::LogDrops { .. } => Level::Warning,

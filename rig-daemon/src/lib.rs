@@ -17,6 +17,7 @@ pub mod daq_check;
 pub mod events;
 pub mod experiment;
 pub mod export;
+pub mod hal_events;
 pub mod histogram;
 pub mod lockstep;
 pub mod log;

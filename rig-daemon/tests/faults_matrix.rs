@@ -149,8 +149,13 @@ fn hal_read_and_write_errors_go_fail_safe_and_the_policy_stops_with_exit_5() {
     always(&log);
     fail_safe_over(&log, cycle(2.0), cycle(2.1), FailCause::HalError, 0.01);
     assert!(log.records.iter().filter(|r| (cycle(2.0)..cycle(2.1)).contains(&r.cycle)).all(|r| r.read_failed));
-    assert_eq!(events(&log, "hal error: injected fault: read error"), cycle(0.1) as usize);
-    assert_eq!(events(&log, "hal error: injected fault: write error"), cycle(0.1) as usize);
+    // One event per episode (a repeat a second later, none within 0.1 s), and one at its end with the
+    // counts; the records have every failed cycle.
+    assert_eq!(events(&log, "hal error: injected fault: read error"), 1);
+    assert_eq!(events(&log, "hal error: injected fault: write error"), 1);
+    let n = cycle(0.1);
+    let ended = format!("hal errors ended: {n} cycles failed, {n} errors ({} identical repeats not logged", n - 1);
+    assert_eq!(events(&log, &ended), 2, "{:?}", log.events);
     // A failed write: fail-safe from the next cycle until a write succeeds; the samples were good, so
     // no re-settling is needed after it.
     let (w0, w1) = (cycle(4.0) + 1, cycle(4.1) + 1);

@@ -5,12 +5,12 @@ use std::fs::OpenOptions;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use rig_daemon::events::LogMsg;
-use rig_daemon::log::{read_states, synthetic, LogConfig, LogStats, Logger, RunInfo};
+use rig_daemon::log::{read_states, synthetic, DiskFault, LogConfig, LogStats, Logger, RunInfo};
 
 fn info() -> RunInfo {
     RunInfo {
@@ -39,7 +39,7 @@ struct Outcome {
 
 /// Push records at 1 kHz: 0.3 s with space, full until the logger has failed and retried once (about
 /// 2.5 s), then free until it resumes in a new file, then 0.3 s more.
-fn scenario(cfg: &LogConfig, fault: Option<Arc<AtomicBool>>, disk: &mut dyn Disk) -> Outcome {
+fn scenario(cfg: &LogConfig, fault: Option<Arc<DiskFault>>, disk: &mut dyn Disk) -> Outcome {
     let (logger, sink) = Logger::start_with_fault(cfg, info(), fault).unwrap();
     let t0 = Instant::now();
     let mut k = 0u64;
@@ -130,21 +130,21 @@ fn check(o: &Outcome) {
     assert!(second.config.is_some(), "the new file has its config metadata");
 }
 
-struct Injected(Arc<AtomicBool>);
+struct Injected(Arc<DiskFault>);
 
 impl Disk for Injected {
     fn fill(&mut self) {
-        self.0.store(true, Ordering::Relaxed);
+        self.0.full.store(true, Ordering::Relaxed);
     }
     fn free(&mut self) {
-        self.0.store(false, Ordering::Relaxed);
+        self.0.full.store(false, Ordering::Relaxed);
     }
 }
 
 #[test]
 fn injected_write_failure_is_survived_and_reported() {
     let dir = synthetic::scratch_dir("inject");
-    let flag = Arc::new(AtomicBool::new(false));
+    let flag = Arc::new(DiskFault::default());
     let cfg = LogConfig { dir: dir.clone(), flush_interval_ms: 100, ..LogConfig::default() };
     let outcome = scenario(&cfg, Some(flag.clone()), &mut Injected(flag));
     check(&outcome);

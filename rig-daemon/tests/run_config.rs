@@ -156,3 +156,28 @@ fn run_refuses_a_bad_config_before_starting() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("/nonexistent/rig.toml: cannot read"));
 }
+
+/// The CAN backend's DBC problems, at `check-config` (the same check `rig run` makes before it opens
+/// the interface): each names the file or the message and signal, and the fix.
+#[test]
+fn bad_dbc_files_and_mappings_are_named() {
+    let base = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/qemu/can-guest.toml")).unwrap();
+    let good =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../config/can/rig-sensor-node.dbc")).unwrap();
+    let with_dbc = |name: &str, dbc: &str, extra: &str| {
+        let path = write(&format!("{name}-dbc"), "").with_extension("dbc");
+        std::fs::write(&path, dbc).unwrap();
+        let text = base.replace("dbc = \"config/can/rig-sensor-node.dbc\"", &format!("dbc = \"{}\"", path.display()));
+        assert_ne!(text, base, "tests/qemu/can-guest.toml changed");
+        (format!("{text}\n{extra}"), path)
+    };
+    let (text, path) = with_dbc("garbage", "BO_ 385 Broken: x Node\n", "");
+    rejects("dbc-garbage", &text, &["can.dbc", &path.display().to_string(), "not a valid DBC file"]);
+    let (text, _) = with_dbc("nosignal", &good.replace("SG_ RelDisp ", "SG_ RelDisplacement "), "");
+    rejects("dbc-nosignal", &text, &["can.signals.x_rel.signal", "RelDisp", "SensorNode_Data", "use one of"]);
+    let (text, _) =
+        with_dbc("short", &good.replace("SG_ BaseAccel : 0|16@1- (0.005,0)", "SG_ BaseAccel : 0|8@1- (0.005,0)"), "");
+    rejects("dbc-short", &text, &["can.signals.a_base.signal", "BaseAccel", "SensorNode_Data", "8 bits", "widen"]);
+    let (text, path) = with_dbc("current", &good, "[cycle.limits]\ni_max_a = 0.8\n");
+    rejects("dbc-current", &text, &["cycle.limits.i_max_a", "0.8", "DamperCurrent", &path.display().to_string()]);
+}

@@ -22,9 +22,10 @@ use rig_daemon::safety::FailCause;
 use rig_tests::qemu::{base64_decode, rig_binary, QemuGuest};
 
 const PERIOD_NS: u64 = 10_000_000;
-/// The staleness limit here: 40 ms, not the 15 ms of qemu_can.rs. Under TCG on a busy host a node's
-/// answer now and then takes 30 ms; each such late answer would be a stale episode and 0.75 s of
-/// re-settling, and the scripted faults would land on a loop that never got back to its law.
+/// The staleness limit here: 40 ms, not the 15 ms of qemu_can.rs. Under TCG on a busy host the time
+/// from a frame's kernel receive stamp to the daemon's read of it now and then passes 15 ms; each
+/// such read is a stale episode and 0.75 s of re-settling, and the scripted faults would land on a
+/// loop that never got back to its law.
 const STALE_NS: u64 = 40_000_000;
 
 /// The daemon config in the guest: the one of qemu_can.rs, run for 9 s with the limit above.
@@ -213,7 +214,9 @@ fn can_faults_node_loss_junk_frames_and_interface_down() {
     assert!(settle_s >= 0.7, "re-settled in {settle_s} s (estimator.settle_s 0.75)");
     assert!(ev("fail-safe left", recs[i2].cycle).is_some());
 
-    // Interface down: HAL errors naming it, fail-safe throughout, and recovery once it is up.
+    // Interface down: HAL errors naming it (rate-limited: the first, a repeat per second, and one at
+    // the end with the counts; each record says whether its read or write failed), fail-safe
+    // throughout, and recovery once it is up.
     let down = log
         .events
         .iter()
@@ -223,9 +226,16 @@ fn can_faults_node_loss_junk_frames_and_interface_down() {
     let (c_down, text) = down.first().cloned().expect("HAL errors while vcan0 was down");
     assert!(c_down > recs[settle_end].cycle, "the link went down after the recovery");
     assert!(text.contains("vcan0") && text.contains("ENETDOWN"), "{text}");
-    let c_up = down.last().unwrap().0;
+    let failed = |r: &rig_daemon::record::Record| r.read_failed || r.write_failed;
     let k_down = recs.iter().position(|r| r.cycle == c_down).expect("the cycle of the first HAL error");
-    let k_up = recs.iter().position(|r| r.cycle == c_up).expect("the cycle of the last HAL error");
+    assert!(failed(&recs[k_down]), "the first HAL error's record: {:?}", recs[k_down]);
+    let k_up = (k_down..recs.len()).take_while(|&i| failed(&recs[i])).last().unwrap();
+    let ended = log.events.iter().find(|e| e.cycle > c_down && e.text.starts_with("hal errors ended: "));
+    let ended = ended.unwrap_or_else(|| panic!("no end of the HAL error episode: {:?}", log.events));
+    assert_eq!(ended.cycle, recs[k_up + 1].cycle, "the episode ends with the first good cycle");
+    let n = k_up - k_down + 1;
+    assert!(ended.text.starts_with(&format!("hal errors ended: {n} cycles failed")), "{}", ended.text);
+    assert!(down.len() <= 3, "{} HAL error events for {n} failed cycles: rate-limited", down.len());
     assert!(recs[settle_end..k_down].iter().any(|r| r.current_a > 0.0), "the law drove before the link went down");
     // The link can go down between the read and the write: then the read still had fresh samples,
     // the write failed (and the record says so), and fail-safe starts the next cycle.
@@ -247,8 +257,8 @@ fn can_faults_node_loss_junk_frames_and_interface_down() {
         "CAN faults: {} cycles. Node loss: fail-safe {:.1} ms after the last answer ({} stale cycles), node 2 read \
          {:.0} ms later, law back after {settle_s:.2} s of settling. Junk: {junk_answers} answers each followed by 3 \
          junk frames; counted {bad_dlc} wrong DLC, {unknown} unknown-id frames ({ids} ids). Interface down: {} HAL \
-         errors over {} cycles ({text}); first fresh sample {:.0} ms after the last error, law back {:.0} ms after it. \
-         Guest run {:.1} s",
+         error events over {} failed cycles ({text}); first fresh sample {:.0} ms after the last error, law back \
+         {:.0} ms after it. Guest run {:.1} s",
         recs.len(),
         detect_ns as f64 * 1e-6,
         i2 - first_bad,

@@ -296,6 +296,24 @@ fn compile_signal(
         can_dbc::NumericValue::Double(d) => d,
     };
     let (lo, hi) = (as_f(&s.min), as_f(&s.max));
+    // A signal whose bits cannot hold the range its DBC declares would saturate inside that range.
+    let (a, b) = codec.range();
+    let slack = codec.resolution() * 0.5;
+    if lo < hi && (lo < a - slack || hi > b + slack) {
+        return Err(mapping(
+            field,
+            format!("\"{name}\""),
+            format!(
+                "in message {}: its DBC range [{lo}, {hi}] {unit} needs more than its {} bits, which hold [{a}, {b}] \
+                 with factor {} and offset {}; widen the signal or narrow its range in the DBC",
+                msg.name,
+                s.size,
+                codec.resolution(),
+                codec.physical(0),
+                unit = s.unit,
+            ),
+        ));
+    }
     let limits = (lo < hi).then(|| {
         let (a, b) = (lo * scale, hi * scale);
         (a.min(b), a.max(b))
@@ -516,6 +534,23 @@ BO_ 512 Rig_Command: 4 Rig
         assert!(e.starts_with("can.dbc = bad.dbc: not a valid DBC file:"), "{e}");
         let e = load_dbc(Path::new("/nonexistent/x.dbc")).unwrap_err().to_string();
         assert!(e.starts_with("can.dbc = /nonexistent/x.dbc: cannot read the DBC file"), "{e}");
+    }
+
+    #[test]
+    fn a_signal_too_short_for_its_dbc_range_is_refused() {
+        // 8 bits at 0.1 hold [-12.8, 12.7]; the DBC claims [-50, 50] (a real DBC slip: the size edited,
+        // the range not).
+        let text = tests_dbc()
+            .replace("SG_ BaseAccel : 0|16@1- (0.005,0) [-163.84|163.835]", "SG_ BaseAccel : 0|8@1- (0.1,0) [-50|50]");
+        assert_ne!(text, tests_dbc(), "the test DBC changed");
+        let dbc = parse_dbc(&text, "short.dbc").unwrap();
+        let e = CanLayout::new(&CanConfig::default(), &dbc).unwrap_err().to_string();
+        assert!(
+            e.starts_with("can.signals.a_base.signal = \"BaseAccel\"")
+                && e.contains("SensorNode_Data")
+                && e.contains("8 bits"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -36,6 +36,37 @@ pub fn config_error(e: CanConfigError) -> ConfigError {
     }
 }
 
+/// Every current the loop can command (0 ..= I_max, and the fail-safe current) must be a value of
+/// the command signal: the frame would otherwise carry a saturated, wrong current.
+fn check_current_range(cfg: &DaemonConfig, sig: &hal::can::layout::CompiledSignal) -> Result<(), ConfigError> {
+    let (a, b) = sig.codec.range();
+    let (mut lo, mut hi) = ((a * sig.scale).min(b * sig.scale), (a * sig.scale).max(b * sig.scale));
+    if let Some((l, h)) = sig.limits {
+        (lo, hi) = (lo.max(l), hi.min(h));
+    }
+    let half_step = sig.codec.resolution() * sig.scale.abs() * 0.5;
+    let limits = &cfg.cycle.limits;
+    for (field, v) in [
+        ("cycle.limits.i_max_a", limits.i_max_a),
+        ("cycle.limits.fail_safe_a", limits.fail_safe_a),
+        ("cycle.limits (0 A)", 0.0),
+    ] {
+        if v < lo - half_step || v > hi + half_step {
+            return Err(ConfigError::field(
+                field,
+                v,
+                format!(
+                    "the command signal {} (can.command.current, DBC {}) carries only [{lo}, {hi}] A; lower the \
+                     limit or widen the signal in the DBC",
+                    sig.name,
+                    cfg.can.dbc.display()
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 fn sim_error(e: SimError) -> ConfigError {
     match e {
         SimError::Param { param, value, allowed } => {
@@ -61,6 +92,7 @@ impl CanBackend {
     /// Compile the DBC and the mapping of `cfg` (no socket is opened).
     pub fn new(cfg: &DaemonConfig) -> Result<CanBackend, ConfigError> {
         let rig = CanRig::new(&cfg.can).map_err(config_error)?;
+        check_current_range(cfg, &rig.receiver().layout().tx.current)?;
         let exc_rig = SimRig::new(&node_sim_config(cfg)).map_err(sim_error)?;
         let drive = match rig.receiver().layout().tx.shaker {
             Some(_) => Some(exc_rig.prepare_excitation(cfg.sim.excitation.clone()).map_err(sim_error)?),

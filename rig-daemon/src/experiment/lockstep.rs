@@ -123,6 +123,7 @@ pub fn run_cycles(
     event(0, 0, EventKind::Started { realtime: false });
     let mut t_ns = 0;
     let mut write_failed = false;
+    let mut hal_events = crate::hal_events::HalEvents::new(backend.period_ns());
     for k in 0..end {
         let sample = match backend.read() {
             Ok(s) => {
@@ -130,7 +131,9 @@ pub fn run_cycles(
                 Some(s)
             }
             Err(e) => {
-                event(k, t_ns, EventKind::Hal(e));
+                if let Some(ev) = hal_events.error(k, e) {
+                    event(k, t_ns, ev);
+                }
                 None
             }
         };
@@ -149,7 +152,12 @@ pub fn run_cycles(
         write_failed = false;
         if let Err(e) = backend.write(&Command { current: o.current_a, shaker: None }) {
             write_failed = true;
-            event(k, t_ns, EventKind::Hal(e));
+            if let Some(ev) = hal_events.error(k, e) {
+                event(k, t_ns, ev);
+            }
+        }
+        if let Some(ev) = hal_events.end_cycle() {
+            event(k, t_ns, ev);
         }
         if let Some(ev) = o.event {
             event(k, t_ns, EventKind::Safety(ev));

@@ -275,6 +275,10 @@ pub fn event_text(kind: &EventKind) -> String {
         EventKind::Safety(SafetyEvent::Leave) => "fail-safe left: the law drives the damper".into(),
         EventKind::Safety(SafetyEvent::Clamped) => "current clamped to [0, I_max]".into(),
         EventKind::Hal(e) => format!("hal error: {e}"),
+        EventKind::HalRecovered { failed_cycles, errors, suppressed } => format!(
+            "hal errors ended: {failed_cycles} cycles failed, {errors} errors ({suppressed} identical repeats not logged; \
+             each record's read_failed / write_failed has them all)"
+        ),
         EventKind::Overrun { missed, exec_ns } => format!(
             "overrun: {missed} deadline{} missed (exec {} us)",
             if *missed == 1 { "" } else { "s" },

@@ -25,14 +25,23 @@ pub enum Chan {
     Experiment = 4,
 }
 
+/// Disk faults a test injects into the logger's writes.
+#[derive(Debug, Default)]
+pub struct DiskFault {
+    /// While set, every write fails with ENOSPC (a full disk).
+    pub full: AtomicBool,
+    /// Every write first sleeps this long, microseconds (a slow disk; 0 = none).
+    pub write_delay_us: AtomicU64,
+}
+
 /// Shared between the writer stack and the logger: the file's position, a fail latch, and an optional
 /// injected fault (tests).
 #[derive(Default)]
 pub struct Latch {
     failed: AtomicBool,
     pos: AtomicU64,
-    /// When set, every write fails with ENOSPC (a test's full disk).
-    pub fault: Option<Arc<AtomicBool>>,
+    /// Injected disk faults (tests).
+    pub fault: Option<Arc<DiskFault>>,
 }
 
 impl Latch {
@@ -63,9 +72,15 @@ impl Write for TrackedFile {
         if self.latch.failed() {
             return Err(io::Error::other("an earlier write to this log file failed"));
         }
-        if self.latch.fault.as_ref().is_some_and(|f| f.load(Ordering::Relaxed)) {
-            self.latch.fail();
-            return Err(io::Error::from_raw_os_error(libc::ENOSPC));
+        if let Some(f) = self.latch.fault.as_ref() {
+            let delay = f.write_delay_us.load(Ordering::Relaxed);
+            if delay > 0 {
+                std::thread::sleep(std::time::Duration::from_micros(delay));
+            }
+            if f.full.load(Ordering::Relaxed) {
+                self.latch.fail();
+                return Err(io::Error::from_raw_os_error(libc::ENOSPC));
+            }
         }
         match self.file.write(buf) {
             Ok(n) => {
@@ -120,6 +135,10 @@ pub struct LogFile {
     /// MCAP messages and RT messages written since the last successful flush.
     pub pending_mcap: u64,
     pub pending_msgs: u64,
+    /// RT messages committed to the file by flushes (lost with it if the file is unlinked).
+    pub committed_msgs: u64,
+    /// Cycle of the file's first RT message.
+    pub first_cycle: Option<u64>,
     /// Cycle of the first RT message since the last successful flush.
     pub first_pending: Option<u64>,
     /// Position after the last successful flush: a failure truncates the file back to it.
@@ -147,7 +166,7 @@ impl LogFile {
     pub fn create(
         path: PathBuf,
         file: File,
-        fault: Option<Arc<AtomicBool>>,
+        fault: Option<Arc<DiskFault>>,
         total: Arc<AtomicU64>,
         zstd_level: u32,
         chunk_size: u64,
@@ -198,6 +217,8 @@ impl LogFile {
             opened: Instant::now(),
             pending_mcap: 0,
             pending_msgs: 0,
+            committed_msgs: 0,
+            first_cycle: None,
             first_pending: None,
             good_pos,
             latency: Histogram::new(),
@@ -223,9 +244,16 @@ impl LogFile {
     pub fn flush(&mut self) -> Result<u64, String> {
         self.writer.flush().map_err(|e| mcap_error(&e))?;
         self.good_pos = self.latch.pos();
-        self.pending_msgs = 0;
+        self.committed_msgs += std::mem::take(&mut self.pending_msgs);
         self.first_pending = None;
         Ok(std::mem::take(&mut self.pending_mcap))
+    }
+
+    /// True when the file has no name left (it, or its directory, was deleted): writes still succeed
+    /// into the orphaned inode and vanish with it, so the logger must notice and open a new file.
+    pub fn unlinked(&self) -> bool {
+        use std::os::unix::fs::MetadataExt;
+        self.handle.metadata().is_ok_and(|m| m.nlink() == 0)
     }
 
     /// Bytes on disk.
@@ -323,7 +351,7 @@ mod tests {
         let dir = synthetic::scratch_dir("file-fault");
         let path = dir.join("f.mcap");
         let file = std::fs::OpenOptions::new().write(true).create_new(true).open(&path).unwrap();
-        let fault = Arc::new(AtomicBool::new(false));
+        let fault = Arc::new(DiskFault::default());
         let total = Arc::new(AtomicU64::new(0));
         let info = RunInfo::default();
         let header = Header { info: &info, index: 0, reason: "test", previous: None };
@@ -335,7 +363,7 @@ mod tests {
         assert_eq!(f.flush().unwrap(), 100);
         let good = f.bytes();
         assert_eq!(total.load(Ordering::Relaxed), good);
-        fault.store(true, Ordering::Relaxed);
+        fault.full.store(true, Ordering::Relaxed);
         let mut failed = false;
         for k in 100..200 {
             // Small chunks: the writer hits the file (and the fault) before the explicit flush.
@@ -345,7 +373,7 @@ mod tests {
         failed |= f.flush().is_err();
         assert!(failed && f.latch.failed());
         // The fault is gone, but the latch keeps the file closed: nothing is appended after a failure.
-        fault.store(false, Ordering::Relaxed);
+        fault.full.store(false, Ordering::Relaxed);
         assert!(f.flush().is_err());
         let pending = f.pending_msgs;
         let (lost, _) = f.abandon();

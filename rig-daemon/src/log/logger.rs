@@ -15,7 +15,7 @@ use prost::Message;
 
 use super::codec;
 use super::control::{CommandRx, LogCommand, LogHandle};
-use super::file::{Chan, Header, LogFile};
+use super::file::{Chan, DiskFault, Header, LogFile};
 use super::naming::file_path;
 use super::proto::rig::experiment_step::Phase;
 use super::{LogConfig, LogError, LogSink};
@@ -143,12 +143,12 @@ impl Logger {
         Self::start_with_fault(cfg, info, None)
     }
 
-    /// [`Logger::start`] with an injected fault: while `fault` is set, every write fails with ENOSPC.
+    /// [`Logger::start`] with injected disk faults (a full or a slow disk, see [`DiskFault`]).
     #[doc(hidden)]
     pub fn start_with_fault(
         cfg: &LogConfig,
         info: RunInfo,
-        fault: Option<Arc<AtomicBool>>,
+        fault: Option<Arc<DiskFault>>,
     ) -> Result<(Logger, LogSink), LogError> {
         cfg.validate()?;
         std::fs::create_dir_all(&cfg.dir).map_err(|error| LogError::CreateDir { path: cfg.dir.clone(), error })?;
@@ -220,7 +220,7 @@ struct Worker {
     info: RunInfo,
     rx: Receiver<LogMsg>,
     shared: Arc<Shared>,
-    fault: Option<Arc<AtomicBool>>,
+    fault: Option<Arc<DiskFault>>,
     ctl: CommandRx,
     /// Recording switched off by the operator: no file, messages counted as unrecorded.
     paused: bool,
@@ -252,7 +252,7 @@ impl Worker {
         info: RunInfo,
         rx: Receiver<LogMsg>,
         shared: Arc<Shared>,
-        fault: Option<Arc<AtomicBool>>,
+        fault: Option<Arc<DiskFault>>,
         ctl: CommandRx,
     ) -> Worker {
         let now = Instant::now();
@@ -338,6 +338,7 @@ impl Worker {
                 LogMsg::Params { cycle, .. } | LogMsg::Step { cycle, .. } | LogMsg::PlanEnd { cycle, .. } => *cycle,
             };
             f.first_pending.get_or_insert(cycle);
+            f.first_cycle.get_or_insert(cycle);
         }
         match msg {
             LogMsg::Cycle(r, t) => {
@@ -507,6 +508,10 @@ impl Worker {
     fn flush(&mut self, now: Instant) {
         self.last_flush = now;
         let Some(f) = self.file.as_mut() else { return };
+        // One fstat per flush interval: a deleted file (or log directory) takes every write with it.
+        if f.unlinked() {
+            return self.removed();
+        }
         if f.pending_mcap == 0 {
             return;
         }
@@ -625,6 +630,23 @@ impl Worker {
                 self.note(Level::Info, format!("log rotated ({why}); continues {name}"));
             }
             Err((path, e)) => self.episode(path, e, (0, None)),
+        }
+    }
+
+    /// The current file was deleted under the logger (e.g. `rm -r` of the log directory): what it held
+    /// is gone. Count it all as lost and open a new file (recreating the directory) at once.
+    fn removed(&mut self) {
+        let Some(f) = self.file.take() else { return };
+        self.publish_file();
+        let path = f.path.clone();
+        let (committed, file_first) = (f.committed_msgs, f.first_cycle);
+        let (pending, first) = f.abandon();
+        let error = format!("{} was deleted while being written (its directory removed?)", path.display());
+        // Flushed messages went too: the range of cycles lost starts with the file's first.
+        self.episode(path, error, (committed + pending, if committed > 0 { file_first } else { first }));
+        // Retry now rather than after the usual pause: the disk itself is fine.
+        if let Some(f) = self.failure.as_mut() {
+            f.next_retry = Instant::now();
         }
     }
 

@@ -24,6 +24,7 @@ pub use codec::{event_text, law_text};
 pub use config::LogConfig;
 pub use control::LogHandle;
 pub use error::LogError;
+pub use file::DiskFault;
 pub use logger::{LogStats, Logger, RunInfo};
 pub use reader::{
     read_states, LogItem, LogReader, LoggedEvent, LoggedParams, LoggedStep, ReadLog, StepPhase, SummaryStats,

@@ -191,7 +191,7 @@ impl EventCounts {
         let slot = match kind {
             EventKind::Started { .. } => &mut self.started,
             EventKind::Safety(_) => &mut self.safety,
-            EventKind::Hal(_) => &mut self.hal,
+            EventKind::Hal(_) | EventKind::HalRecovered { .. } => &mut self.hal,
             EventKind::Overrun { .. } => &mut self.overrun,
             EventKind::OverrunFailSafe { .. } => &mut self.overrun_fail_safe,
             EventKind::OverrunStop { .. } => &mut self.overrun_stop,
@@ -398,6 +398,7 @@ pub fn run_loop(
     let mut hal_failing: u64 = 0;
     let mut write_failed = false;
     // A plan started from the control socket, and one waiting to go back to be freed.
+    let mut hal_events = crate::hal_events::HalEvents::new(period);
     let mut live: Option<Box<Schedule>> = None;
     let mut retiring: Option<Box<Schedule>> = None;
     if let Some(s) = schedule.as_deref() {
@@ -425,7 +426,9 @@ pub fn run_loop(
             }
             Err(e) => {
                 rep.hal_errors += 1;
-                out.event(k, t_ns, EventKind::Hal(e));
+                if let Some(ev) = hal_events.error(k, e) {
+                    out.event(k, t_ns, ev);
+                }
                 None
             }
         };
@@ -510,7 +513,12 @@ pub fn run_loop(
         if let Err(e) = backend.write(&Command { current: o.current_a, shaker: None }) {
             rep.hal_errors += 1;
             write_failed = true;
-            out.event(k, t_ns, EventKind::Hal(e));
+            if let Some(ev) = hal_events.error(k, e) {
+                out.event(k, t_ns, ev);
+            }
+        }
+        if let Some(ev) = hal_events.end_cycle() {
+            out.event(k, t_ns, ev);
         }
         hal_failing = if rep.hal_errors > errors_before { hal_failing + 1 } else { 0 };
         let end = clock::now_ns();
