@@ -132,8 +132,11 @@ fn operator_runs_experiments_and_switches_recording() {
     assert_eq!(starts.len(), 2, "{:?}", exp.steps);
     assert!(exp.steps.iter().any(|s| s.phase == StepPhase::End), "the plan ran to its end");
     let c0 = starts[0].cycle;
-    // 1 s steps at 2 kHz (a skipped deadline may move a start to the next executed cycle).
-    assert!((2000..2010).contains(&(starts[1].cycle - c0)), "{} cycles between the starts", starts[1].cycle - c0);
+    // 1 s steps at 2 kHz: step 2 starts in the first executed cycle at or after c0 + 2000 (an
+    // overrun's skipped deadlines can move it later, never earlier).
+    let c1 = starts[1].cycle;
+    let before = exp.records.iter().rev().find(|r| r.cycle < c1).map(|r| r.cycle).unwrap();
+    assert!(c1 >= c0 + 2000 && before < c0 + 2000, "step 2 at {c1}, previous executed cycle {before}, plan from {c0}");
     let step_law = |c: u64| exp.records.iter().find(|r| r.cycle == c).map(|r| r.law_id);
     assert_eq!((step_law(c0), step_law(starts[1].cycle)), (Some(0), Some(2)), "passive, then N-R-S");
     // After it: back to R-S.
