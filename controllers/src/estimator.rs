@@ -278,6 +278,9 @@ pub struct Estimator {
     s_vmass: HysteresisSign,
     s_vbase: HysteresisSign,
     last: States,
+    /// Whether the last sample's lower-end acceleration was the unsprung mass's (a 2-DOF rig) rather
+    /// than the base's; a change re-settles every filter.
+    lower_is_unsprung: bool,
 }
 
 impl Estimator {
@@ -347,6 +350,7 @@ impl Estimator {
             s_vmass: HysteresisSign::new(cfg.v_abs_hysteresis_mps),
             s_vbase: HysteresisSign::new(cfg.v_abs_hysteresis_mps),
             last: invalid_states(0),
+            lower_is_unsprung: false,
         };
         est.reset();
         Ok(est)
@@ -387,7 +391,37 @@ impl Estimator {
     ///
     /// Returns the states at `t_ns`; `valid` is false while settling. A bad sample (see the module docs)
     /// returns the previous values marked invalid; a repeated timestamp returns the previous states.
+    /// The same as [`Estimator::update_with_unsprung`] without an unsprung-mass acceleration.
     pub fn update(&mut self, t_ns: u64, a_base: f64, a_mass: f64, x_rel: f64) -> States {
+        self.update_with_unsprung(t_ns, a_base, None, a_mass, x_rel)
+    }
+
+    /// One sample of a rig that may carry an accelerometer on the unsprung mass (a 2-DOF quarter
+    /// car, whose damper sits between the sprung and the unsprung mass).
+    ///
+    /// With `a_unsprung = Some(a)` the damper's lower end is the unsprung mass: the relative
+    /// acceleration is `a_mass - a` and the "base" velocity `v_base` (and its sign) is x1' = the
+    /// integral of `a`, through the same lag compensation, settle fit and [`LowLagIntegrator`] the
+    /// base acceleration goes through on the bed; `a_base` (the road's) is not used. With `None` it
+    /// is exactly [`Estimator::update`] (bit-identical outputs). A change between the two from one
+    /// sample to the next re-settles the estimator, as any other discontinuity of its inputs does.
+    pub fn update_with_unsprung(
+        &mut self,
+        t_ns: u64,
+        a_base: f64,
+        a_unsprung: Option<f64>,
+        a_mass: f64,
+        x_rel: f64,
+    ) -> States {
+        if a_unsprung.is_some() != self.lower_is_unsprung {
+            self.lower_is_unsprung = a_unsprung.is_some();
+            self.reset();
+        }
+        self.step(t_ns, a_unsprung.unwrap_or(a_base), a_mass, x_rel)
+    }
+
+    /// One sample with `a_base` the absolute acceleration of the damper's lower end.
+    fn step(&mut self, t_ns: u64, a_base: f64, a_mass: f64, x_rel: f64) -> States {
         let good = |v: f64| v.is_finite() && v.abs() < INPUT_LIMIT;
         if !(good(a_base) && good(a_mass) && good(x_rel)) {
             self.reset();
@@ -1232,5 +1266,64 @@ mod tests {
             }
             println!("{line}");
         }
+    }
+
+    /// 2-DOF samples from 1-DOF frames: the frame's "base" becomes the unsprung mass (the damper's
+    /// lower end, `a_unsprung`), and the sample's `a_base` is a road acceleration that is not it
+    /// (3 x the amplitude, a quarter period ahead): (road acceleration, frame).
+    fn two_dof(frames: &[Frame], f: f64) -> Vec<(f64, &Frame)> {
+        let w = 2.0 * PI * f;
+        frames.iter().map(|fr| (-3.0 * 2e-3 * w * w * (w * fr.t_ns as f64 * 1e-9).cos(), fr)).collect()
+    }
+
+    #[test]
+    fn unsprung_acceleration_is_the_lower_end_everywhere() {
+        // In the band the default tuning is for (5 to 15 Hz), where v_base is accurate to a few %.
+        let f = 10.07;
+        let frames = sine_frames(f, 1e-3, 0.9, 4.0, 31);
+        let mut bed = Estimator::new(&EstimatorConfig::default(), DT).unwrap();
+        let mut car = Estimator::new(&EstimatorConfig::default(), DT).unwrap();
+        let mut road_fed = Estimator::new(&EstimatorConfig::default(), DT).unwrap();
+        let vb_amp = 2e-3 * 2.0 * PI * f;
+        let (mut err_car, mut err_road) = (0.0f64, 0.0f64);
+        for (k, (road, fr)) in two_dof(&frames, f).into_iter().enumerate() {
+            let a = bed.update(fr.t_ns, fr.a_base, fr.a_mass, fr.x_meas);
+            let b = car.update_with_unsprung(fr.t_ns, road, Some(fr.a_base), fr.a_mass, fr.x_meas);
+            let c = road_fed.update(fr.t_ns, road, fr.a_mass, fr.x_meas);
+            // The same filters on the same lower-end acceleration: the road's is not read at all.
+            assert_eq!(
+                (a.x_rel.to_bits(), a.v_rel.to_bits(), a.v_mass.to_bits(), a.v_base.to_bits(), a.s_vbase, a.valid),
+                (b.x_rel.to_bits(), b.v_rel.to_bits(), b.v_mass.to_bits(), b.v_base.to_bits(), b.s_vbase, b.valid),
+                "sample {k}"
+            );
+            if k as f64 * DT >= 1.0 {
+                err_car = err_car.max((b.v_base - fr.truth[3]).abs());
+                err_road = err_road.max((c.v_base - fr.truth[3]).abs());
+            }
+        }
+        println!(
+            "v_base vs x1': from a_unsprung max error {:.2} % of x1' amplitude, from the road's {:.0} %",
+            100.0 * err_car / vb_amp,
+            100.0 * err_road / vb_amp
+        );
+        assert!(err_car < 0.1 * vb_amp, "v_base integrates x1' from a_unsprung");
+        assert!(err_road > 1.0 * vb_amp, "the road's acceleration would give another velocity");
+    }
+
+    #[test]
+    fn switching_the_lower_end_re_settles() {
+        let f = 3.1;
+        let frames = sine_frames(f, 1e-3, 0.9, 4.0, 32);
+        let mut est = Estimator::new(&EstimatorConfig::default(), DT).unwrap();
+        let settle = (EstimatorConfig::default().settle_s / DT) as usize;
+        let switch = settle + 1000;
+        let mut valid = Vec::new();
+        for (k, (road, fr)) in two_dof(&frames, f).into_iter().enumerate() {
+            let unsprung = (k >= switch).then_some(fr.a_base);
+            valid.push(est.update_with_unsprung(fr.t_ns, road, unsprung, fr.a_mass, fr.x_meas).valid);
+        }
+        assert!(valid[switch - 1], "settled on the road's acceleration before the switch");
+        assert!(!valid[switch] && !valid[switch + settle - 2], "re-settling after the switch");
+        assert!(valid[switch + settle + 1], "settled again on the unsprung mass's");
     }
 }

@@ -40,7 +40,7 @@ impl Signal {
 }
 
 /// Everything the rig measured at one sampling instant.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Sample {
     /// Sampling instant, ns on the backend's monotonic clock.
     pub t_ns: u64,
@@ -52,12 +52,43 @@ pub struct Sample {
     pub x_rel: Signal,
     /// Damper force, N (optional load cell; `Missing` when absent).
     pub force: Signal,
+    /// Unsprung mass absolute acceleration, m/s^2: the accelerometer on the axle of a 2-DOF rig
+    /// (the damper's lower end). `Missing` on backends without one (the 1-DOF bed, where the
+    /// damper's lower end is the base).
+    pub a_unsprung: Signal,
+}
+
+impl Default for Sample {
+    /// Time 0, every 1-DOF signal a fresh 0, `a_unsprung` missing (a default sample is a 1-DOF one).
+    fn default() -> Self {
+        Sample {
+            t_ns: 0,
+            a_base: Signal::default(),
+            a_mass: Signal::default(),
+            x_rel: Signal::default(),
+            force: Signal::default(),
+            a_unsprung: Signal::missing(),
+        }
+    }
 }
 
 impl Sample {
-    /// True when the three signals the laws need are usable.
+    /// The absolute acceleration of the damper's lower end: `a_unsprung` when the backend has that
+    /// sensor (any status but `Missing`), else `a_base`. What the relative and "base" states are
+    /// estimated from; a 2-DOF rig whose axle accelerometer is stale or out of range gives that
+    /// signal, never silently the road's.
+    pub fn lower_accel(&self) -> Signal {
+        if self.a_unsprung.status == SignalStatus::Missing {
+            self.a_base
+        } else {
+            self.a_unsprung
+        }
+    }
+
+    /// True when the three signals the laws need are usable: the lower end's acceleration
+    /// ([`Sample::lower_accel`]), the mass's acceleration and the relative displacement.
     pub fn core_usable(&self) -> bool {
-        self.a_base.usable() && self.a_mass.usable() && self.x_rel.usable()
+        self.lower_accel().usable() && self.a_mass.usable() && self.x_rel.usable()
     }
 }
 
@@ -68,4 +99,25 @@ pub struct Command {
     pub current: f64,
     /// Optional shaker drive in SI units of the base motion (m); `None` leaves the excitation alone.
     pub shaker: Option<f64>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lower_accel_is_the_unsprung_mass_when_the_backend_has_it() {
+        let one_dof = Sample { a_base: Signal::fresh(1.0), ..Sample::default() };
+        assert_eq!(one_dof.lower_accel(), Signal::fresh(1.0));
+        assert!(one_dof.core_usable());
+        let two_dof = Sample { a_unsprung: Signal::fresh(2.0), ..one_dof };
+        assert_eq!(two_dof.lower_accel(), Signal::fresh(2.0));
+        // A stale axle accelerometer makes the sample unusable even with a fresh road signal.
+        let stale = Sample { a_unsprung: Signal { value: 2.0, status: SignalStatus::Stale }, ..one_dof };
+        assert_eq!(stale.lower_accel().status, SignalStatus::Stale);
+        assert!(!stale.core_usable());
+        // ...and a bad road signal does not, when the axle's is fine (nothing on the car reads it).
+        let bad_road = Sample { a_base: Signal { value: 0.0, status: SignalStatus::OutOfRange }, ..two_dof };
+        assert!(bad_road.core_usable());
+    }
 }

@@ -1,10 +1,14 @@
-//! The configured rig behind [`hal::Rig`]: an enum over the backends (only the simulated bed so far),
-//! the sim-only stall hook of the overrun tests, and [`Backend::skip`] for missed deadlines.
+//! The configured rig behind [`hal::Rig`]: an enum over the backends (the simulated bed or quarter
+//! car, comedi, CAN), the sim-only stall hook of the overrun tests, and [`Backend::skip`] for missed
+//! deadlines.
 
 use controllers::estimator::truth_states;
 use controllers::States;
 use hal::{Command, HalError, Rig, Sample};
-use sim_hal::{Excitation, PreparedExcitation, SimError, SimRig};
+use sim_hal::{
+    Excitation, FaultTransition, PreparedExcitation, QuarterCarRig, SensorsConfig, SimConfig, SimError, SimModel,
+    SimRig, Truth,
+};
 
 use crate::config::{BackendKind, ConfigError, DaemonConfig, StallConfig};
 use crate::cycle::SignSource;
@@ -12,7 +16,7 @@ use crate::events::EventKind;
 
 /// The rig the daemon drives.
 pub enum Backend {
-    /// The simulated test bed.
+    /// The simulated test bed or quarter car (`[sim] model`).
     Sim(Box<SimBackend>),
     /// A comedi DAQ (`[comedi]`).
     Comedi(Box<crate::comedi_backend::ComediBackend>),
@@ -39,7 +43,7 @@ impl Backend {
         }
         match cfg.backend.kind {
             BackendKind::Sim => {
-                let rig = SimRig::new(&cfg.sim).map_err(|e| match e {
+                let rig = SimPlant::new(&cfg.sim).map_err(|e| match e {
                     sim_hal::SimError::Param { param, value, allowed } => {
                         ConfigError::Field { field: format!("sim.{param}"), value, allowed }
                     }
@@ -97,6 +101,7 @@ impl Backend {
     pub fn truth_states(&self, t_ns: u64) -> Option<States> {
         match self {
             Backend::Sim(s) if s.signs == SignSource::Truth => {
+                // On the quarter car the truth's base is the unsprung mass: x_b' = stroke rate + x_w'.
                 let t = s.rig.truth();
                 Some(truth_states(t_ns, t.x_rel, t.v_rel, t.v_rel + t.v_base, t.v_base))
             }
@@ -105,7 +110,7 @@ impl Backend {
     }
 
     /// Make excitation `e` ready for an allocation-free switch at a cycle boundary. A simulated rig
-    /// prepares its base drive; a real rig will generate `e` as its shaker drive output.
+    /// prepares its base (road) drive; a real rig will generate `e` as its shaker drive output.
     pub fn prepare_excitation(&self, e: &Excitation) -> Result<PreparedExcitation, SimError> {
         match self {
             Backend::Sim(s) => s.rig.prepare_excitation(e.clone()),
@@ -123,10 +128,11 @@ impl Backend {
     /// What prepares excitations, for the control thread, which builds a plan off the RT thread while
     /// the backend runs: a copy of the sim rig (or of the CAN backend's drive generator) and the
     /// excitation running now (what a plan started from the socket returns to). None for comedi,
-    /// whose shaker drive has no generator.
+    /// whose shaker drive has no generator. For the quarter car the copy is a bed of the car's timing:
+    /// a prepared excitation depends on nothing else.
     pub fn excitation_preparer(&self) -> Option<(SimRig, Excitation)> {
         match self {
-            Backend::Sim(s) => Some((s.rig.clone(), s.rig.config().excitation.clone())),
+            Backend::Sim(s) => Some(s.rig.preparer()),
             Backend::Can(c) => c.drive_excitation().map(|e| (c.drive_generator().clone(), e.clone())),
             Backend::Comedi(_) => None,
         }
@@ -211,9 +217,147 @@ impl Rig for Backend {
     }
 }
 
+/// The simulated plant `[sim] model` selects.
+// The bed stays inline: it is the RT path's common case, and only one plant exists per run.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone)]
+pub enum SimPlant {
+    /// The 1-DOF test bed.
+    Bed(SimRig),
+    /// The 2-DOF quarter car, and a bed of its timing that prepares its excitations for the control
+    /// thread (whose plan builder takes a [`SimRig`]).
+    QuarterCar(Box<QuarterCarRig>, Box<SimRig>),
+}
+
+impl SimPlant {
+    /// Validate `cfg` and build the plant its `model` names.
+    pub fn new(cfg: &SimConfig) -> Result<SimPlant, SimError> {
+        match cfg.model {
+            SimModel::Bed => Ok(SimPlant::Bed(SimRig::new(cfg)?)),
+            SimModel::QuarterCar => {
+                // The car-specific checks (faults refused, plant keys) name `sim.*` keys.
+                cfg.validate()?;
+                let car = QuarterCarRig::new(&cfg.quarter_car_config())?;
+                let timing = SimConfig {
+                    period_ns: cfg.period_ns,
+                    physics_step_ns: cfg.physics_step_ns,
+                    excitation: cfg.excitation.clone(),
+                    sensors: SensorsConfig::ideal(),
+                    ..SimConfig::default()
+                };
+                Ok(SimPlant::QuarterCar(Box::new(car), Box::new(SimRig::new(&timing)?)))
+            }
+        }
+    }
+
+    /// The exact state at the current time, in the bed's terms (the car's "base" is the unsprung
+    /// mass, see [`QuarterCarRig::bed_truth`]).
+    pub fn truth(&self) -> Truth {
+        match self {
+            SimPlant::Bed(r) => r.truth(),
+            SimPlant::QuarterCar(c, _) => c.bed_truth(),
+        }
+    }
+
+    /// The quarter car, when that is the plant.
+    pub fn quarter_car(&self) -> Option<&QuarterCarRig> {
+        match self {
+            SimPlant::Bed(_) => None,
+            SimPlant::QuarterCar(c, _) => Some(c),
+        }
+    }
+
+    /// The excitation (base or road motion) running now.
+    pub fn excitation(&self) -> &Excitation {
+        match self {
+            SimPlant::Bed(r) => &r.config().excitation,
+            SimPlant::QuarterCar(c, _) => &c.config().excitation,
+        }
+    }
+
+    /// Current time, ns since start.
+    pub fn time_ns(&self) -> u64 {
+        match self {
+            SimPlant::Bed(r) => r.time_ns(),
+            SimPlant::QuarterCar(c, _) => c.time_ns(),
+        }
+    }
+
+    /// Make `e` ready for [`SimPlant::swap_excitation`] (allocates).
+    pub fn prepare_excitation(&self, e: Excitation) -> Result<PreparedExcitation, SimError> {
+        match self {
+            SimPlant::Bed(r) => r.prepare_excitation(e),
+            SimPlant::QuarterCar(c, _) => c.prepare_excitation(e),
+        }
+    }
+
+    /// Switch to a prepared excitation now (`p` receives the old one). Allocates nothing.
+    #[inline]
+    pub fn swap_excitation(&mut self, p: &mut PreparedExcitation) {
+        match self {
+            SimPlant::Bed(r) => r.swap_excitation(p),
+            SimPlant::QuarterCar(c, _) => c.swap_excitation(p),
+        }
+    }
+
+    /// Switch to excitation `e` now (allocates: between cycles only).
+    pub fn set_excitation(&mut self, e: Excitation) -> Result<(), SimError> {
+        match self {
+            SimPlant::Bed(r) => r.set_excitation(e),
+            SimPlant::QuarterCar(c, _) => {
+                let mut p = c.prepare_excitation(e)?;
+                c.swap_excitation(&mut p);
+                Ok(())
+            }
+        }
+    }
+
+    /// What prepares excitations off the RT thread, and the excitation running now.
+    pub fn preparer(&self) -> (SimRig, Excitation) {
+        match self {
+            SimPlant::Bed(r) => (r.clone(), r.config().excitation.clone()),
+            SimPlant::QuarterCar(c, timing) => ((**timing).clone(), c.config().excitation.clone()),
+        }
+    }
+
+    /// The next fault start or end (the quarter car has no fault schedule).
+    #[inline]
+    pub fn take_fault_transition(&mut self) -> Option<FaultTransition> {
+        match self {
+            SimPlant::Bed(r) => r.take_fault_transition(),
+            SimPlant::QuarterCar(..) => None,
+        }
+    }
+}
+
+impl Rig for SimPlant {
+    #[inline]
+    fn read(&mut self) -> Result<Sample, HalError> {
+        match self {
+            SimPlant::Bed(r) => r.read(),
+            SimPlant::QuarterCar(c, _) => c.read(),
+        }
+    }
+
+    #[inline]
+    fn write(&mut self, cmd: &Command) -> Result<(), HalError> {
+        match self {
+            SimPlant::Bed(r) => r.write(cmd),
+            SimPlant::QuarterCar(c, _) => c.write(cmd),
+        }
+    }
+
+    fn period_ns(&self) -> u64 {
+        match self {
+            SimPlant::Bed(r) => r.period_ns(),
+            SimPlant::QuarterCar(c, _) => c.period_ns(),
+        }
+    }
+}
+
 /// The simulated rig with the `[test] stalls` hook and the last command held for [`Backend::skip`].
 pub struct SimBackend {
-    rig: SimRig,
+    rig: SimPlant,
     last: Command,
     /// Periods the plant has advanced: equal to the deadline index k of the next read.
     periods: u64,
@@ -224,14 +368,14 @@ pub struct SimBackend {
 }
 
 impl SimBackend {
-    fn new(rig: SimRig, stalls: &[StallConfig], signs: SignSource) -> SimBackend {
+    fn new(rig: SimPlant, stalls: &[StallConfig], signs: SignSource) -> SimBackend {
         let mut stalls = stalls.to_vec();
         stalls.sort_by_key(|s| s.at_cycle);
         SimBackend { rig, last: Command::default(), periods: 0, stalls, next_stall: 0, signs, stalls_fired: 0 }
     }
 
     /// The simulated rig.
-    pub fn rig(&self) -> &SimRig {
+    pub fn rig(&self) -> &SimPlant {
         &self.rig
     }
 
@@ -314,5 +458,83 @@ mod tests {
         let Backend::Sim(s) = &b else { panic!("a sim backend") };
         assert_eq!(s.stalls_fired(), 1);
         assert!(took[2].1 >= 1_000_000, "{took:?}");
+    }
+
+    /// The shipped quarter-car config with `extra` appended.
+    fn car_config(extra: &str) -> Result<DaemonConfig, ConfigError> {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/quarter-car.toml");
+        let text = std::fs::read_to_string(&path).unwrap();
+        let cfg = DaemonConfig::parse(&format!("{text}\n{extra}"), &path)?;
+        cfg.validate().map(|()| cfg)
+    }
+
+    fn car_error(extra: &str) -> String {
+        car_config(extra).expect_err("a bad quarter-car config").to_string()
+    }
+
+    #[test]
+    fn quarter_car_config_errors_name_the_key_and_the_fix() {
+        let e = car_error("[[sim.faults]]\nat_s = 1.0\nkind = \"dropout\"\nsignal = \"a-mass\"\n");
+        assert!(e.starts_with("sim.faults = [1 fault(s)]: fault injection is not implemented"), "{e}");
+        assert!(e.contains("model = \"bed\""), "{e}");
+        let e = car_error("[sim.random_faults]\nseed = 3\ncount = 2\nfrom_s = 1.0\nto_s = 2.0\nmax_duration_s = 0.1\n");
+        assert!(e.starts_with("sim.random_faults = "), "{e}");
+        let e = car_error("[sim.plant]\nmass_kg = 10.0\n");
+        assert!(
+            e.starts_with("sim.plant = [sim.plant]: is the 1-DOF bed's plant") && e.contains("[sim.quarter_car]"),
+            "{e}"
+        );
+        let text = std::fs::read_to_string(
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/quarter-car.toml"),
+        )
+        .unwrap();
+        let bad = |from: &str, to: &str| {
+            assert!(text.contains(from));
+            let t = text.replace(from, to);
+            DaemonConfig::parse(&t, std::path::Path::new("car.toml"))
+                .and_then(|c| c.validate())
+                .unwrap_err()
+                .to_string()
+        };
+        let e =
+            bad("preset = \"quarter-car-table17\"", "preset = \"quarter-car-table17\"\ntyre_stiffness_n_per_m = -1.0");
+        assert!(e.starts_with("sim.quarter_car.tyre_stiffness_n_per_m = -1: must be finite and > 0"), "{e}");
+        let e = bad("preset = \"quarter-car-table17\"", "preset = \"quarter-car-table17\"\nwheel_kg = 30.0");
+        assert!(e.starts_with("car.toml:") && e.contains("wheel_kg"), "{e}");
+        let e = bad("model = \"quarter-car\"", "model = \"half-car\"");
+        assert!(e.contains("half-car") && e.contains("quarter-car") && e.contains("bed"), "{e}");
+    }
+
+    #[test]
+    fn quarter_car_backend_reads_every_accelerometer_and_switches_roads() {
+        let cfg = car_config("").unwrap();
+        let mut b = Backend::new(&cfg).unwrap();
+        let Backend::Sim(s) = &b else { panic!("a sim backend") };
+        assert!(s.rig().quarter_car().is_some());
+        let (generator, running) = b.excitation_preparer().expect("the car prepares excitations");
+        assert_eq!(running, cfg.sim.excitation);
+        let mut p = generator.prepare_excitation(Excitation::Sine { amplitude_m: 0.05, freq_hz: 3.0 }).unwrap();
+        let cmd = Command { current: 1.0, shaker: None };
+        for _ in 0..400 {
+            b.read().unwrap();
+            b.write(&cmd).unwrap();
+        }
+        b.switch_excitation(&mut p);
+        b.skip(3);
+        assert_eq!(b.sim_time_ns(), Some(403 * 500_000));
+        let sample = b.read().unwrap();
+        let Backend::Sim(s) = &b else { panic!("a sim backend") };
+        let car = s.rig().quarter_car().unwrap().truth();
+        assert_eq!(sample.a_unsprung, hal::Signal::fresh(car.a_unsprung));
+        assert_eq!(sample.a_base, hal::Signal::fresh(car.a_road));
+        assert_eq!(sample.a_mass, hal::Signal::fresh(car.a_sprung));
+        assert_eq!(sample.x_rel, hal::Signal::fresh(car.stroke));
+        assert!(matches!(s.rig().excitation(), Excitation::Sine { freq_hz, .. } if *freq_hz == 3.0));
+        // Truth states read the unsprung mass as the base: x_b' = stroke rate + x_w'.
+        let Backend::Sim(s) = &mut b else { panic!("a sim backend") };
+        s.signs = SignSource::Truth;
+        let t = b.truth_states(sample.t_ns).unwrap();
+        assert_eq!((t.v_base, t.v_mass), (car.v_unsprung, car.v_stroke + car.v_unsprung));
+        assert!(b.take_fault_event().is_none());
     }
 }

@@ -165,7 +165,9 @@ pub struct CheckConfigArgs {
 #[derive(Debug, Args)]
 #[command(allow_negative_numbers = true)]
 pub struct SweepArgs {
-    /// Sweep config (TOML; see docs/config.md). Without it the defaults apply.
+    /// Sweep config (TOML; see docs/config.md). Without it the defaults apply. A daemon config
+    /// (`rig run --config`, with a `[backend]`, `[rt]`, `[log]`... table) is accepted too: its `[sim]`
+    /// and `[cycle]` are swept with its law (and its sine's amplitude as Y).
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Comma-separated laws: passive, rakheja-sankar (rs), nrs, skyhook, groundhook, lrd.
@@ -318,6 +320,34 @@ pub fn parse_points(spec: &str, what: &str) -> anyhow::Result<Vec<f64>> {
     }
 }
 
+/// Top-level tables only a daemon config has (a sweep config has `sim`, `cycle` and its own keys).
+const DAEMON_ONLY_TABLES: &[&str] = &["backend", "rt", "overrun", "hal", "control", "log", "test", "comedi", "can"];
+
+/// True when `text` parses as TOML with a top-level table only a daemon config has.
+fn is_daemon_config(text: &str) -> bool {
+    text.parse::<toml::Table>().is_ok_and(|t| t.keys().any(|k| DAEMON_ONLY_TABLES.contains(&k.as_str())))
+}
+
+/// A sweep of the rig a daemon config describes: its `[sim]` and `[cycle]`, its law as the one law
+/// swept and, for a sine excitation, its amplitude as Y; points and times stay at the defaults.
+fn sweep_of_daemon_config(text: &str, path: &std::path::Path) -> anyhow::Result<SweepConfig> {
+    let d = crate::config::DaemonConfig::parse(text, path).map_err(|e| anyhow::anyhow!("{e}"))?;
+    if d.backend.kind != crate::config::BackendKind::Sim {
+        bail!(
+            "{}: backend.kind = \"{}\": rig sweep simulates; give a config with backend.kind = \"sim\"",
+            path.display(),
+            d.backend.kind.name()
+        );
+    }
+    let mut cfg = SweepConfig { laws: vec![d.cycle.law], ..SweepConfig::default() };
+    if let sim_hal::Excitation::Sine { amplitude_m, .. } = d.sim.excitation {
+        cfg.amplitude_m = amplitude_m;
+    }
+    cfg.sim = d.sim;
+    cfg.cycle = d.cycle;
+    Ok(cfg)
+}
+
 impl SweepArgs {
     /// The sweep config these options describe.
     pub fn to_config(&self) -> anyhow::Result<SweepConfig> {
@@ -325,8 +355,12 @@ impl SweepArgs {
             Some(path) => {
                 let text = std::fs::read_to_string(path)
                     .with_context(|| format!("reading sweep config {}", path.display()))?;
-                toml::from_str::<SweepConfig>(&text)
-                    .map_err(|e| anyhow::anyhow!("sweep config {}: {e}", path.display()))?
+                if is_daemon_config(&text) {
+                    sweep_of_daemon_config(&text, path)?
+                } else {
+                    toml::from_str::<SweepConfig>(&text)
+                        .map_err(|e| anyhow::anyhow!("sweep config {}: {e}", path.display()))?
+                }
             }
             None => SweepConfig::default(),
         };

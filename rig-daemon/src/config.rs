@@ -303,10 +303,21 @@ impl DaemonConfig {
             BackendKind::Can => crate::can::CanBackend::describe(self),
             BackendKind::Sim => {
                 let s = &self.sim;
+                let plant = match s.model {
+                    sim_hal::SimModel::Bed => format!("{} kg / {} N/m bed", s.plant.mass_kg, s.plant.stiffness_n_per_m),
+                    sim_hal::SimModel::QuarterCar => {
+                        let q = &s.quarter_car;
+                        format!(
+                            "quarter car {} / {} kg, {} / {} N/m",
+                            q.sprung_mass_kg,
+                            q.unsprung_mass_kg,
+                            q.suspension_stiffness_n_per_m,
+                            q.tyre_stiffness_n_per_m
+                        )
+                    }
+                };
                 format!(
-                    "sim backend ({} kg / {} N/m bed, {} damper, {} sensors, {} excitation)",
-                    s.plant.mass_kg,
-                    s.plant.stiffness_n_per_m,
+                    "sim backend ({plant}, {} damper, {} sensors, {} excitation)",
                     s.damper.model_name(),
                     if s.sensors.ideal { "ideal" } else { "realistic" },
                     excitation_name(&s.excitation)

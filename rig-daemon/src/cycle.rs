@@ -11,7 +11,7 @@ use controllers::current_map::{CurrentMap, CurrentMapConfig};
 use controllers::estimator::{Estimator, EstimatorConfig};
 use controllers::shaping::{ShapingConfig, ShapingFilter};
 use controllers::{Demand, Law, LawKind, ParamError, States};
-use hal::Sample;
+use hal::{Sample, SignalStatus};
 
 use crate::safety::{FailCause, LimitsConfig, Safety, SafetyEvent};
 
@@ -33,7 +33,8 @@ pub enum SignSource {
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PlausibilityConfig {
-    /// Largest |a_base| and |a_mass|, m/s^2.
+    /// Largest |a_base| and |a_mass|, m/s^2 (a_base: the damper's lower end, `a_unsprung` on a 2-DOF
+    /// rig, see [`Sample::lower_accel`]).
     pub accel_abs_max_mps2: f64,
     /// Largest change of a_base or a_mass from one sample to the next, m/s^2.
     pub accel_step_max_mps2: f64,
@@ -71,7 +72,7 @@ impl PlausibilityConfig {
 
     /// True when `s` is within every limit (against the previous accepted values `prev`).
     fn ok(&self, s: &Sample, prev: Option<[f64; 3]>) -> bool {
-        let v = [s.a_base.value, s.a_mass.value, s.x_rel.value];
+        let v = [s.lower_accel().value, s.a_mass.value, s.x_rel.value];
         let over = |x: f64, max: f64| max > 0.0 && x.abs() > max;
         if over(v[0], self.accel_abs_max_mps2)
             || over(v[1], self.accel_abs_max_mps2)
@@ -213,7 +214,7 @@ impl Cycle {
     fn plausible(&mut self, s: &Sample) -> bool {
         let mut stuck = false;
         let max = self.plausibility.stuck_max_samples;
-        for (slot, v) in self.repeats.iter_mut().zip([s.a_base.value, s.a_mass.value, s.x_rel.value]) {
+        for (slot, v) in self.repeats.iter_mut().zip([s.lower_accel().value, s.a_mass.value, s.x_rel.value]) {
             let bits = v.to_bits();
             *slot = if slot.0 == bits { (bits, slot.1.saturating_add(1)) } else { (bits, 0) };
             stuck |= max > 0 && slot.1 >= max;
@@ -259,13 +260,22 @@ impl Cycle {
                 self.estimator.reset();
             }
             Some(s) => {
-                self.last_plausible = Some([s.a_base.value, s.a_mass.value, s.x_rel.value]);
+                self.last_plausible = Some([s.lower_accel().value, s.a_mass.value, s.x_rel.value]);
                 out.states = match (self.signs, truth) {
                     // The estimator's output would be ignored: skip its cost in idealised runs.
                     (SignSource::Truth, Some(t)) => *t,
                     (SignSource::Truth, None) => States { valid: false, ..Default::default() },
                     (SignSource::Estimator, _) => {
-                        self.estimator.update(s.t_ns, s.a_base.value, s.a_mass.value, s.x_rel.value)
+                        // A 2-DOF rig's axle accelerometer is the damper's lower end (core_usable
+                        // checked it); the 1-DOF path is the plain update, bit for bit.
+                        let a_unsprung = (s.a_unsprung.status != SignalStatus::Missing).then_some(s.a_unsprung.value);
+                        self.estimator.update_with_unsprung(
+                            s.t_ns,
+                            s.a_base.value,
+                            a_unsprung,
+                            s.a_mass.value,
+                            s.x_rel.value,
+                        )
                     }
                 };
                 if !out.states.valid {

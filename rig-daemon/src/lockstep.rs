@@ -1,12 +1,14 @@
-//! The lockstep runner: the control cycle against the simulated rig with no sleeping. The rig advances
+//! The lockstep runner: the control cycle against the simulated rig (bed or quarter car) with no
+//! sleeping. The rig advances
 //! exactly one period per cycle, so runs are deterministic from the seed and thousands of times faster
 //! than real time.
 
 use controllers::estimator::truth_states;
 use controllers::ParamError;
 use hal::Rig;
-use sim_hal::{SimConfig, SimError, SimRig, Truth};
+use sim_hal::{SimConfig, SimError, Truth};
 
+use crate::backend::SimPlant;
 use crate::cycle::{Cycle, CycleConfig, CycleOutput, SignSource};
 use crate::record::Record;
 
@@ -23,7 +25,7 @@ pub enum LockstepError {
 
 /// A simulated rig and a cycle, stepped together.
 pub struct Lockstep {
-    rig: SimRig,
+    rig: SimPlant,
     cycle: Cycle,
     signs: SignSource,
     k: u64,
@@ -35,20 +37,21 @@ pub struct Step<'a> {
     pub record: &'a Record,
     /// The cycle's full output.
     pub out: &'a CycleOutput,
-    /// The plant's true state at the sampling instant.
+    /// The plant's true state at the sampling instant (the quarter car's in the bed's terms:
+    /// [`sim_hal::QuarterCarRig::bed_truth`]).
     pub truth: &'a Truth,
 }
 
 impl Lockstep {
     /// Build the rig and the cycle.
     pub fn new(sim: &SimConfig, cycle: &CycleConfig) -> Result<Lockstep, LockstepError> {
-        let rig = SimRig::new(sim)?;
+        let rig = SimPlant::new(sim)?;
         let period_s = rig.period_ns() as f64 * 1e-9;
         Ok(Lockstep { rig, cycle: Cycle::new(cycle, period_s)?, signs: cycle.signs, k: 0 })
     }
 
     /// The simulated rig (for switching excitation or reading truth).
-    pub fn rig_mut(&mut self) -> &mut SimRig {
+    pub fn rig_mut(&mut self) -> &mut SimPlant {
         &mut self.rig
     }
 

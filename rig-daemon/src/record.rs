@@ -24,6 +24,10 @@ pub struct Record {
     pub force: f64,
     /// Status of a_base, a_mass, x_rel, force.
     pub status: [SignalStatus; 4],
+    /// Measured unsprung mass acceleration (2-DOF rigs), m/s^2 (NaN when absent, as `force`).
+    pub a_unsprung: f64,
+    /// Status of a_unsprung (`Missing` on the 1-DOF backends and in logs written before it existed).
+    pub a_unsprung_status: SignalStatus,
     /// Estimated states the law used.
     pub states: States,
     /// Law id (see `LawKind::id`).
@@ -59,7 +63,8 @@ impl Record {
     ) -> Record {
         // A failed read has no sample: zero values, every signal Missing (not the default Fresh).
         let missing = Signal::missing();
-        let none = Sample { t_ns: 0, a_base: missing, a_mass: missing, x_rel: missing, force: missing };
+        let none =
+            Sample { t_ns: 0, a_base: missing, a_mass: missing, x_rel: missing, force: missing, a_unsprung: missing };
         let s = sample.copied().unwrap_or(none);
         Record {
             cycle: k,
@@ -69,6 +74,8 @@ impl Record {
             x_rel: s.x_rel.value,
             force: if s.force.status == SignalStatus::Missing { f64::NAN } else { s.force.value },
             status: [s.a_base.status, s.a_mass.status, s.x_rel.status, s.force.status],
+            a_unsprung: if s.a_unsprung.status == SignalStatus::Missing { f64::NAN } else { s.a_unsprung.value },
+            a_unsprung_status: s.a_unsprung.status,
             states: out.states,
             law_id,
             branch: out.demand.branch,

@@ -131,6 +131,7 @@ pub fn sample_of(r: &Record) -> Option<Sample> {
         a_mass: sig(r.a_mass, r.status[1]),
         x_rel: sig(r.x_rel, r.status[2]),
         force: sig(r.force, r.status[3]),
+        a_unsprung: sig(r.a_unsprung, r.a_unsprung_status),
     })
 }
 

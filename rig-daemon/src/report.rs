@@ -9,14 +9,20 @@ pub fn sweep_table(res: &SweepResult) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "sweep: {} damper, f_n = {:.3} Hz, Y = {} mm, signs: {:?}, settle {} s, measure {} s, seed {}",
+        "sweep: {}{} damper, f_n = {:.3} Hz, Y = {} mm, signs: {:?}, settle {} s, measure {} s, seed {}{}",
+        if res.model == "quarter-car" { "quarter car, " } else { "" },
         res.damper,
         res.natural_freq_hz,
         res.amplitude_m * 1e3,
         res.signs,
         res.settle_s,
         res.measure_s,
-        res.seed
+        res.seed,
+        if res.model == "quarter-car" {
+            "\n(x'' = sprung mass, x_r = stroke, f_n = w_b / 2 pi; pred = closed form, passive only)"
+        } else {
+            ""
+        }
     );
     for law in &res.laws {
         let _ = writeln!(s, "\n{} {:?}", law.law, law.params);

@@ -4,14 +4,17 @@
 //! Per point: Max-Max eta and lambda (thesis 3.1), first-harmonic eta and lambda, harmonics 3/5/7 of
 //! x'', the mean offset of x_r, and the non-synchronous part of x_r (what a fit of the mean and
 //! harmonics 1..7 leaves over). Over the sweep: RMS figures (eq. 3-22 / 3-23) and, for the ideal
-//! damper, the method-of-averaging prediction for comparison.
+//! damper, a prediction for comparison: on the bed the method of averaging, on the quarter car
+//! (`[sim] model = "quarter-car"`, docs/quarter-car.md) the closed-form linear response for the
+//! passive law (the switching laws have none). On the car x'' is the sprung mass's, x_r the stroke,
+//! w_n its w_b = sqrt(k1 / m_b) and Y the road amplitude (thesis eq. 1-13, 1-14).
 
 use controllers::averaging;
 use controllers::current_map::CurrentMap;
 use controllers::{LawKind, ParamError};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use sim_hal::{DamperConfig, Excitation, SimConfig};
+use sim_hal::{DamperConfig, Excitation, SimConfig, SimModel};
 
 use crate::analysis::harmonic_fit::HarmonicFit;
 use crate::cycle::{CycleConfig, SignSource};
@@ -99,9 +102,10 @@ pub struct PointResult {
     pub mean_current_a: f64,
     /// Share of the window in fail-safe.
     pub fail_safe_share: f64,
-    /// Averaging-method prediction of eta (ideal damper only).
+    /// Predicted eta (ideal damper only): the averaging method on the bed, the closed form for the
+    /// passive law on the quarter car.
     pub predicted_eta: Option<f64>,
-    /// Averaging-method prediction of lambda (ideal damper only).
+    /// Predicted lambda (as `predicted_eta`).
     pub predicted_lambda: Option<f64>,
 }
 
@@ -142,7 +146,10 @@ pub struct LawSweep {
 pub struct SweepResult {
     /// Schema version of this document.
     pub schema: u32,
-    /// Natural frequency of the simulated bed, Hz.
+    /// Which plant: `"bed"` or `"quarter-car"` (absent in documents written before the car).
+    #[serde(default)]
+    pub model: String,
+    /// Natural frequency of the simulated bed (the quarter car: w_b / 2 pi), Hz.
     pub natural_freq_hz: f64,
     /// Base amplitude Y, m.
     pub amplitude_m: f64,
@@ -208,9 +215,31 @@ impl SweepConfig {
         Ok(())
     }
 
-    /// Natural frequency of the configured plant, Hz.
+    /// Natural frequency of the configured plant, Hz: the bed's, or the quarter car's w_b / 2 pi
+    /// (the thesis's reference for the car's eta, not its body-mode frequency).
     pub fn natural_freq_hz(&self) -> f64 {
-        self.sim.plant.natural_freq_hz()
+        match self.sim.model {
+            SimModel::Bed => self.sim.plant.natural_freq_hz(),
+            SimModel::QuarterCar => self.sim.quarter_car.omega_b() / std::f64::consts::TAU,
+        }
+    }
+
+    /// The prediction of (eta, lambda) for `law` at `f` Hz, if there is one (see the module docs).
+    fn prediction(&self, law: &LawKind, f: f64) -> Option<(f64, f64)> {
+        let z = self.quadrant_zetas(law)?;
+        match self.sim.model {
+            SimModel::Bed => {
+                let p = averaging::predict(z, f / self.natural_freq_hz());
+                Some((p.eta, p.lambda))
+            }
+            // Constant damping is a linear car: its closed form. A switching law is not.
+            SimModel::QuarterCar if z.iter().all(|&q| q == z[0]) => {
+                let car = &self.sim.quarter_car;
+                let r = car.frequency_response(car.damping_coeff(z[0]), f);
+                Some((r.eta, r.lambda))
+            }
+            SimModel::QuarterCar => None,
+        }
     }
 
     /// Frequency in Hz of a point given in `axis` units.
@@ -263,7 +292,7 @@ pub fn run_point(cfg: &SweepConfig, law: &LawKind, point_index: usize, p: f64) -
         .solve()
         .ok_or_else(|| ParamError::new("sweep.measure_s", cfg.measure_s, "too short to fit harmonics 1..7"))?;
     let r = f / fnat;
-    let pred = cfg.quadrant_zetas(law).map(|z| averaging::predict(z, r));
+    let pred = cfg.prediction(law, f);
     let nonsync = 2f64.sqrt() * xr.residual_rms / y;
     Ok(PointResult {
         r,
@@ -278,8 +307,8 @@ pub fn run_point(cfg: &SweepConfig, law: &LawKind, point_index: usize, p: f64) -
         nonsync_flag: nonsync > NONSYNC_FLAG,
         mean_current_a: isum / n as f64,
         fail_safe_share: fs_count as f64 / n as f64,
-        predicted_eta: pred.map(|p| p.eta),
-        predicted_lambda: pred.map(|p| p.lambda),
+        predicted_eta: pred.map(|p| p.0),
+        predicted_lambda: pred.map(|p| p.1),
     })
 }
 
@@ -314,6 +343,7 @@ pub fn run_sweep(cfg: &SweepConfig, progress: &(dyn Fn() + Sync)) -> Result<Swee
     }
     Ok(SweepResult {
         schema: 1,
+        model: cfg.sim.model.name().to_string(),
         natural_freq_hz: cfg.natural_freq_hz(),
         amplitude_m: cfg.amplitude_m,
         damper: cfg.sim.damper.model_name().to_string(),

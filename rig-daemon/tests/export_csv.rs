@@ -167,6 +167,8 @@ fn record(row: &BTreeMap<String, String>) -> Record {
         x_rel: float(row, "x_rel_m"),
         force: float(row, "force_n"),
         status: ["a_base_status", "a_mass_status", "x_rel_status", "force_status"].map(|c| status(&row[c])),
+        a_unsprung: float(row, "a_unsprung_mps2"),
+        a_unsprung_status: status(&row["a_unsprung_status"]),
         states: States {
             t_ns: num(row, "est_t_ns"),
             x_rel: float(row, "est_x_rel_m"),
@@ -200,7 +202,7 @@ fn same(a: &Record, b: &Record) -> bool {
 const STATE_COLUMNS: &str = "t_s,t_ns,cycle,a_base_mps2,a_mass_mps2,x_rel_m,force_n,a_base_status,a_mass_status,\
 x_rel_status,force_status,est_t_ns,est_x_rel_m,est_v_rel_mps,est_v_mass_mps,est_v_base_mps,est_sx,est_sv,\
 est_s_vmass,est_s_vbase,est_valid,law_id,law,branch,fraction,requested_a,current_a,fail_safe,read_failed,\
-external_fault,write_failed";
+external_fault,write_failed,a_unsprung_mps2,a_unsprung_status";
 
 /// Every state row is the logged record, in order, with t_s counted from the first record.
 fn check_states(csv: &Path, logged: &[Record]) {

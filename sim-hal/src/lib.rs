@@ -61,9 +61,9 @@ pub mod sensors;
 #[cfg(test)]
 mod tests;
 
-use hal::{Command, HalError, Rig, Sample};
+use hal::{Command, HalError, Rig, Sample, Signal};
 
-pub use config::SimConfig;
+pub use config::{SimConfig, SimModel};
 pub use damper::{BoucWenConfig, DamperConfig, IdealDamperConfig, MrDamperConfig};
 pub use driver::DriverConfig;
 pub use error::SimError;
@@ -146,6 +146,14 @@ impl SimRig {
     /// Validate `cfg` and build the rig at t = 0 with the damper at 0 A.
     pub fn new(cfg: &SimConfig) -> Result<SimRig, SimError> {
         cfg.validate()?;
+        if cfg.model != SimModel::Bed {
+            return Err(SimError::param(
+                "model",
+                cfg.model.name(),
+                "SimRig is the 1-DOF bed: this tool runs model = \"bed\" only (the quarter car is \
+                 QuarterCarRig, built from SimConfig::quarter_car_config)",
+            ));
+        }
         let n_sub = cfg.substeps() as usize;
         let h = cfg.physics_step_ns as f64 * 1e-9;
         let plant = Plant::new(&cfg.plant, cfg.initial_x_rel_m, cfg.initial_v_rel_mps, h, n_sub);
@@ -279,7 +287,7 @@ impl Rig for SimRig {
             return Err(HalError::Injected("read error (sim fault schedule)"));
         }
         let [a_base, a_mass, x_rel, force] = sig;
-        Ok(Sample { t_ns: self.time_ns, a_base, a_mass, x_rel, force })
+        Ok(Sample { t_ns: self.time_ns, a_base, a_mass, x_rel, force, a_unsprung: Signal::missing() })
     }
 
     /// Hold `cmd.current` for one period and advance the plant by exactly `period_ns`.

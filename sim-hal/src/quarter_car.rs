@@ -3,26 +3,32 @@
 //! displacement y(t) under the tyre).
 //!
 //! # What a sample measures
-//! The damper sits between the two masses, so the 1-DOF bed's "base" of the damper is the unsprung
-//! mass here. [`hal::Sample`] is filled on that reading:
-//! - `a_base`: the unsprung mass's absolute acceleration x_w'' (the lower accelerometer, on the axle),
+//! The damper sits between the two masses. [`hal::Sample`] carries an accelerometer on each mass and
+//! one under the tyre:
+//! - `a_base`: the road's absolute acceleration y'' (an accelerometer on the road simulator's plate,
+//!   where the bed's base accelerometer sits on the shaker table),
+//! - `a_unsprung`: the unsprung mass's absolute acceleration x_w'' (the accelerometer on the axle: the
+//!   damper's lower end),
 //! - `a_mass`: the sprung mass's absolute acceleration x_b'',
 //! - `x_rel`: the stroke x_b - x_w (the displacement sensor across the damper),
 //! - `force`: the damper force (load cell, if enabled).
 //!
-//! With that mapping the daemon's 1-DOF estimator and laws read the unsprung mass velocity where they
-//! read the base velocity, which is what the 2-DOF laws need (skyhook eq. 1-18, groundhook eq. 1-20).
-//! The road acceleration y'' is in [`QuarterCarTruth`] only.
+//! The daemon's estimator takes the damper's lower end from `a_unsprung` when a sample has it, so
+//! the laws read x_w' where the 1-DOF laws read y' (skyhook eq. 1-18, groundhook eq. 1-20). Both the
+//! road and the axle accelerometer are of the `sensors.base_accel` type; the axle's runs through the
+//! bandwidth pole at the sub-step rate, the road's is read at the sample instant (its noise is drawn
+//! after the other four channels).
 //!
 //! # The cycle
 //! As [`crate::SimRig`]: `read` samples at t = k period, `write` holds the command for one period and
 //! advances the plant by exactly one period, `truth` is the exact state at the current time. Same
-//! config and seed give the same bits. `read` and `write` never allocate or panic. Faults and
-//! excitation switching are not modelled here (yet).
+//! config and seed give the same bits. `read`, `write` and [`QuarterCarRig::swap_excitation`] never
+//! allocate or panic. Faults are not modelled here (the daemon refuses `[[sim.faults]]` on the car).
 //!
 //! [`plant::quarter_car`]: crate::plant::quarter_car
 
 use hal::{Command, HalError, Rig, Sample};
+
 use serde::{Deserialize, Serialize};
 
 use crate::damper::{Damper, DamperConfig};
@@ -31,7 +37,7 @@ use crate::excitation::{BaseDrive, BaseMotion, Excitation};
 use crate::plant::quarter_car::{IdealStages, MrStages, QuarterCar, QuarterCarConfig};
 use crate::plant::NoSink;
 use crate::sensors::{Physical, Sensors, SensorsConfig};
-use crate::SimConfig;
+use crate::{PreparedExcitation, SimConfig, Truth};
 
 /// Everything [`QuarterCarRig::new`] needs. `Default` is the Table 17 car with the ideal damper at
 /// zeta_max 0.447 (C_max = 12 000 N s/m, the thesis's 6.2.2 value), ideal sensors and a 0.1 m, 1 Hz
@@ -164,6 +170,8 @@ pub struct QuarterCarRig {
     /// Damper force at the current state, N.
     force: f64,
     time_ns: u64,
+    /// When the current excitation started, ns.
+    exc_t0_ns: u64,
 }
 
 impl QuarterCarRig {
@@ -197,6 +205,7 @@ impl QuarterCarRig {
             road,
             force,
             time_ns: 0,
+            exc_t0_ns: 0,
         })
     }
 
@@ -225,6 +234,59 @@ impl QuarterCarRig {
         }
     }
 
+    /// The exact state in the bed's terms, taking the damper's lower end (the unsprung mass) for the
+    /// base: `y`, `v_base`, `a_base` are x_w, x_w', x_w''; `x_rel`, `v_rel` the stroke and its rate;
+    /// `a_mass` x_b''. What the 1-DOF laws' "true states" are on the car (x_b' = v_rel + v_base).
+    pub fn bed_truth(&self) -> Truth {
+        let t = self.truth();
+        Truth {
+            t_s: t.t_s,
+            y: t.x_unsprung,
+            v_base: t.v_unsprung,
+            a_base: t.a_unsprung,
+            x_rel: t.stroke,
+            v_rel: t.v_stroke,
+            a_mass: t.a_sprung,
+            force: t.force,
+            current: t.current,
+            zeta: t.zeta,
+        }
+    }
+
+    /// Build everything [`QuarterCarRig::swap_excitation`] needs for `e` ahead of time (this
+    /// allocates; the swap does not), as [`crate::SimRig::prepare_excitation`] does: a prepared
+    /// excitation depends only on the timing, so one prepared by a `SimRig` of the same `period_ns`
+    /// and `physics_step_ns` serves too.
+    pub fn prepare_excitation(&self, e: Excitation) -> Result<PreparedExcitation, SimError> {
+        e.validate(self.cfg.period_ns)?;
+        Ok(PreparedExcitation {
+            drive: BaseDrive::new(&e, self.cfg.period_ns, self.cfg.physics_step_ns),
+            base: e.motion(0.0),
+            excitation: e,
+        })
+    }
+
+    /// Switch the road to a prepared excitation now, keeping the time; its clock starts at 0 now.
+    /// Like the bed (which keeps x_r and the mass's absolute velocity), the springs see no jump
+    /// (stroke and tyre deflection are kept) and neither mass changes speed (x_w' kept, so a jump in
+    /// road velocity shows in the tyre deflection rate). `p` receives the old excitation. Allocates
+    /// nothing.
+    pub fn swap_excitation(&mut self, p: &mut PreparedExcitation) {
+        std::mem::swap(&mut self.drive, &mut p.drive);
+        std::mem::swap(&mut self.cfg.excitation, &mut p.excitation);
+        p.base = self.road;
+        let road = self.drive.excitation().motion(0.0);
+        self.car.vq += self.road.v - road.v;
+        self.road = road;
+        self.force = self.damper.force_now(self.car.r, self.car.vr);
+        self.exc_t0_ns = self.time_ns;
+    }
+
+    /// Time on the current excitation's clock, s.
+    pub fn excitation_time_s(&self) -> f64 {
+        self.time_ns.wrapping_sub(self.exc_t0_ns) as f64 * 1e-9
+    }
+
     /// Current time, ns since start.
     pub fn time_ns(&self) -> u64 {
         self.time_ns
@@ -248,9 +310,11 @@ impl Rig for QuarterCarRig {
     fn read(&mut self) -> Result<Sample, HalError> {
         let c = &self.car;
         let (a_sprung, a_unsprung) = c.accels(c.r, c.q, c.vq, self.force);
+        // The sensor chain's first accelerometer (with the sub-step bandwidth pole) is the axle's.
         let phys = Physical { a_base: a_unsprung, a_mass: a_sprung, x_rel: c.r, force: self.force };
-        let [a_base, a_mass, x_rel, force] = self.sensors.read(phys);
-        Ok(Sample { t_ns: self.time_ns, a_base, a_mass, x_rel, force })
+        let [a_unsprung, a_mass, x_rel, force] = self.sensors.read(phys);
+        let a_base = self.sensors.read_extra_accel(self.road.a);
+        Ok(Sample { t_ns: self.time_ns, a_base, a_mass, x_rel, force, a_unsprung })
     }
 
     /// Hold `cmd.current` for one period and advance the car by exactly `period_ns`.
@@ -258,7 +322,7 @@ impl Rig for QuarterCarRig {
     fn write(&mut self, cmd: &Command) -> Result<(), HalError> {
         let i = if cmd.current.is_finite() && cmd.current > 0.0 { cmd.current } else { 0.0 };
         self.damper.set_command(i);
-        let t0 = self.time_ns;
+        let t0 = self.time_ns.wrapping_sub(self.exc_t0_ns);
         self.time_ns = self.time_ns.wrapping_add(self.cfg.period_ns);
         self.road = self.drive.fill(t0, &mut self.acc);
         let (car, acc, mb) = (&mut self.car, &self.acc, self.cfg.plant.sprung_mass_kg);

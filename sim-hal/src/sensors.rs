@@ -303,7 +303,9 @@ fn pole_gain(fc: f64, h: f64) -> f64 {
 pub(crate) struct Sensors {
     pub(crate) ideal: bool,
     load_cell: bool,
-    ch: [Channel; 4],
+    /// a_base, a_mass, string pot, load cell, and a second accelerometer of the `base_accel` type
+    /// (the quarter car's road accelerometer; read only by [`Sensors::read_extra_accel`]).
+    ch: [Channel; 5],
     /// The top code, 2^bits - 1 (exact in f64).
     max_code: f64,
     gauss: Gaussian,
@@ -334,7 +336,7 @@ impl Sensors {
         Self {
             ideal: cfg.ideal,
             load_cell: cfg.load_cell.enabled,
-            ch: [accel(&cfg.base_accel), accel(&cfg.mass_accel), pot, cell],
+            ch: [accel(&cfg.base_accel), accel(&cfg.mass_accel), pot, cell, accel(&cfg.base_accel)],
             max_code: ((1u64 << cfg.daq.bits.min(52)) - 1) as f64,
             gauss: Gaussian::new(seed),
             poles: AccelPoles {
@@ -381,5 +383,16 @@ impl Sensors {
         let x_rel = self.convert::<true>(2, truth.x_rel);
         let f = if self.load_cell { self.convert::<false>(3, truth.force) } else { Signal::missing() };
         [a_base, a_mass, x_rel, f]
+    }
+
+    /// One more accelerometer of the `base_accel` type reading `a` (m/s^2), drawn after the four of
+    /// [`Sensors::read`] so the bed's noise sequence is untouched. Its bandwidth pole is not modelled
+    /// (the value is taken at the sample instant). Never allocates.
+    #[inline]
+    pub(crate) fn read_extra_accel(&mut self, a: f64) -> Signal {
+        if self.ideal {
+            return Signal::fresh(a);
+        }
+        self.convert::<false>(4, a)
     }
 }

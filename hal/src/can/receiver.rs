@@ -163,7 +163,14 @@ impl Receiver {
             st.mark_read();
         }
         let t = t_real.unwrap_or(now_ns) as i64 + mono_minus_real_ns;
-        Sample { t_ns: t.max(0) as u64, a_base: sig[0], a_mass: sig[1], x_rel: sig[2], force: sig[3] }
+        Sample {
+            t_ns: t.max(0) as u64,
+            a_base: sig[0],
+            a_mass: sig[1],
+            x_rel: sig[2],
+            force: sig[3],
+            a_unsprung: Signal::missing(),
+        }
     }
 }
 

@@ -210,6 +210,7 @@ impl ComediRig {
             a_mass: signal(&self.inputs[1]),
             x_rel: signal(&self.inputs[2]),
             force: signal(&self.inputs[3]),
+            a_unsprung: Signal::missing(),
         }
     }
 }

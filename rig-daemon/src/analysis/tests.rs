@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use controllers::averaging::passive_closed_form;
 use controllers::current_map::CurrentMapConfig;
 use controllers::LawKind;
-use hal::{Command, Rig};
+use hal::{Command, Rig, SignalStatus};
 use sim_hal::{DamperConfig, Excitation, IdealDamperConfig, PlantConfig, SensorsConfig, SimRig};
 
 use super::fixtures::{write_lockstep_plan, LogWriter};
@@ -238,6 +238,8 @@ fn mr_current_steps(dir: &Path, mass_kg: f64, t90_s: Option<f64>, load_cell: boo
                 x_rel: sm.x_rel.value,
                 force: sm.force.value,
                 status: [sm.a_base.status, sm.a_mass.status, sm.x_rel.status, sm.force.status],
+                a_unsprung: f64::NAN,
+                a_unsprung_status: SignalStatus::Missing,
                 current_a: current,
                 ..Record::default()
             });

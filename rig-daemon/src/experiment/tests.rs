@@ -106,7 +106,7 @@ fn schedule_checks_limits_and_switches_without_allocating_new_things() {
     s.apply(1, &mut cycle, Some(&mut backend));
     assert_eq!(cycle.current_map().i_max(), 0.3);
     let Backend::Sim(sim) = &backend else { panic!("a sim backend") };
-    assert!(matches!(sim.rig().config().excitation, Excitation::Sine { freq_hz, .. } if freq_hz == 8.0));
+    assert!(matches!(sim.rig().excitation(), Excitation::Sine { freq_hz, .. } if *freq_hz == 8.0));
 
     let mut limits = cfg.cycle.limits;
     limits.i_max_a = 0.25;

@@ -130,6 +130,9 @@ pub fn state(r: &Record) -> rig::State {
         a_mass_status: status_to(r.status[1]),
         x_rel_status: status_to(r.status[2]),
         force_status: status_to(r.status[3]),
+        // Both absent when Missing: a 1-DOF log's messages stay as they were.
+        a_unsprung: if r.a_unsprung_status == SignalStatus::Missing { 0.0 } else { r.a_unsprung },
+        a_unsprung_status: (r.a_unsprung_status != SignalStatus::Missing).then(|| status_to(r.a_unsprung_status)),
         states: Some(rig::EstimatedStates {
             t_ns: s.t_ns,
             x_rel: s.x_rel,
@@ -170,6 +173,8 @@ pub fn record(m: &rig::State) -> Result<Record, String> {
             status_from(m.x_rel_status)?,
             status_from(m.force_status)?,
         ],
+        a_unsprung: if m.a_unsprung_status.is_some() { m.a_unsprung } else { f64::NAN },
+        a_unsprung_status: m.a_unsprung_status.map_or(Ok(SignalStatus::Missing), status_from)?,
         states: States {
             t_ns: s.t_ns,
             x_rel: s.x_rel,

@@ -46,6 +46,7 @@ pub fn record(k: u64) -> Record {
     // Mostly fresh, every status now and then.
     let status =
         |i: u64| if (k + 3 * i) % 97 < 4 { STATUSES[((k / 97 + i) % 4) as usize] } else { SignalStatus::Fresh };
+    let unsprung_status = status(4);
     let status = [status(0), status(1), status(2), status(3)];
     let fail_safe = if k % 53 < 7 { CAUSES[(k % 53) as usize] } else { None };
     Record {
@@ -56,6 +57,13 @@ pub fn record(k: u64) -> Record {
         x_rel: x,
         force: if status[3] == SignalStatus::Missing { f64::NAN } else { 150.0 * (w * t + 1.0).sin() },
         status,
+        // A 2-DOF signal in every status too (NaN when Missing, as the records of a real run).
+        a_unsprung: if unsprung_status == SignalStatus::Missing {
+            f64::NAN
+        } else {
+            -w * w * 1.2e-3 * (w * t + 0.1).sin()
+        },
+        a_unsprung_status: unsprung_status,
         states: States {
             t_ns: k * PERIOD_NS,
             x_rel: x * 0.98,
@@ -231,6 +239,8 @@ pub fn sine_record(plan: &PlanSpec, k: u64) -> Record {
         x_rel: x_rel + 5e-6 * noise(k, 2),
         force,
         status: [SignalStatus::Fresh; 4],
+        a_unsprung: f64::NAN,
+        a_unsprung_status: SignalStatus::Missing,
         states: States {
             t_ns: k * PERIOD_NS,
             x_rel,

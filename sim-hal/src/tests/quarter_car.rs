@@ -241,8 +241,8 @@ fn ideal_lag_reaches_90_percent_at_response_time() {
     assert!((rig.truth().zeta / zeta_max - 0.9).abs() < 1e-9, "zeta {} of {zeta_max}", rig.truth().zeta);
 }
 
-/// What a sample carries: the unsprung acceleration as a_base, the sprung as a_mass, the stroke as
-/// x_rel; and the truth's absolute velocities are the derivatives of its absolute displacements and
+/// What a sample carries: the road's acceleration as a_base, the unsprung mass's as a_unsprung, the
+/// sprung as a_mass, the stroke as x_rel; and the truth's absolute velocities are the derivatives of its absolute displacements and
 /// integrate to its accelerations (central differences at 2 kHz).
 #[test]
 fn samples_and_truth_are_consistent() {
@@ -252,7 +252,8 @@ fn samples_and_truth_are_consistent() {
     for _ in 0..6000 {
         let s = rig.read().unwrap();
         let t = rig.truth();
-        assert_eq!(s.a_base.value, t.a_unsprung);
+        assert_eq!(s.a_base.value, t.a_road);
+        assert_eq!(s.a_unsprung.value, t.a_unsprung);
         assert_eq!(s.a_mass.value, t.a_sprung);
         assert_eq!(s.x_rel.value, t.stroke);
         assert!((t.x_sprung - t.x_unsprung - t.stroke).abs() < 1e-15);
@@ -302,8 +303,16 @@ fn runs_are_bit_identical() {
                 let s = rig.read().unwrap();
                 let t = rig.truth();
                 out.extend(
-                    [s.a_base.value, s.a_mass.value, s.x_rel.value, t.a_sprung, t.v_unsprung, t.force]
-                        .map(f64::to_bits),
+                    [
+                        s.a_base.value,
+                        s.a_unsprung.value,
+                        s.a_mass.value,
+                        s.x_rel.value,
+                        t.a_sprung,
+                        t.v_unsprung,
+                        t.force,
+                    ]
+                    .map(f64::to_bits),
                 );
                 let current = if (k / 37) % 2 == 0 { 0.4 } else { 0.05 };
                 rig.write(&Command { current, shaker: None }).unwrap();
@@ -411,4 +420,40 @@ fn config_parses_and_names_bad_fields() {
         let e = QuarterCarRig::new(&cfg).expect_err(key).to_string();
         assert!(e.contains(key), "{e} should name {key}");
     }
+}
+
+/// A prepared road swapped in mid-run: the springs and both masses' speeds are kept, the new road's
+/// clock starts at the swap and the car then runs on it.
+#[test]
+fn swapping_the_road_keeps_the_car_and_restarts_the_clock() {
+    let cfg = linear_car(QuarterCarConfig::default(), 8000.0, road_sine(0.05, 3.0));
+    let mut rig = QuarterCarRig::new(&cfg).unwrap();
+    for _ in 0..1001 {
+        rig.read().unwrap();
+        rig.write(&Command { current: 0.4, shaker: None }).unwrap();
+    }
+    let before = rig.truth();
+    let road = Excitation::Sine { amplitude_m: 0.02, freq_hz: 5.0 };
+    let mut p = rig.prepare_excitation(road).unwrap();
+    rig.swap_excitation(&mut p);
+    assert_eq!(p.excitation(), &road_sine(0.05, 3.0), "the old road comes back in the prepared slot");
+    let after = rig.truth();
+    assert_eq!(
+        (after.stroke, after.v_stroke, after.tyre_deflection),
+        (before.stroke, before.v_stroke, before.tyre_deflection)
+    );
+    assert_eq!((after.v_unsprung, after.v_sprung), (before.v_unsprung, before.v_sprung), "no mass changes speed");
+    assert!(
+        after.y.abs() < 1e-15 && (after.v_road - 0.02 * TAU * 5.0).abs() < 1e-12,
+        "the new sine starts at its t = 0"
+    );
+    assert_eq!(rig.excitation_time_s(), 0.0);
+    assert!(rig.prepare_excitation(Excitation::Sine { amplitude_m: -1.0, freq_hz: 5.0 }).is_err());
+    for _ in 0..150 {
+        rig.read().unwrap();
+        rig.write(&Command { current: 0.4, shaker: None }).unwrap();
+    }
+    let t = rig.truth();
+    let want_y = 0.02 * (TAU * 5.0 * 0.075).sin();
+    assert!((t.y - want_y).abs() < 1e-12, "y {} after 75 ms on the new road, want {want_y}", t.y);
 }
