@@ -40,7 +40,7 @@ PID=$!
     while kill -0 $PID 2>/dev/null; do
         n=$((n + 1))
         if [ $((n % 30)) -eq 0 ]; then args=(set-law "${laws[$(( (n / 30) % 2 ))]}"); else args=(status); fi
-        "$RIG" ctl --socket "$OUT/control.sock" "${args[@]}" > /dev/null 2>&1; rc=$?
+        rc=0; "$RIG" ctl --socket "$OUT/control.sock" "${args[@]}" > /dev/null 2>&1 || rc=$?
         case $rc in 0) ok=$((ok + 1));; 1) refused=$((refused + 1));; *) unreachable=$((unreachable + 1));; esac
         if [ $((n % 300)) -eq 0 ]; then
             for _ in $(seq 1000); do echo '{"cmd":"status"}'; done |
@@ -62,7 +62,7 @@ done
 wait $PID || echo "rig run exited with $?"
 wait $CLIENT || true
 cat "$OUT/summary.txt"
-cat "$OUT/client.txt"
+cat "$OUT/client.txt" || echo "control client: no report"
 LOG=$(ls "$OUT"/logs/*.mcap | head -1)
 "$RIG" export "$LOG" --csv "$OUT/events.csv" --topics events >/dev/null
 starts=$(grep -c 'injected fault [0-9]* starts' "$OUT/events.csv" || true)

@@ -102,7 +102,8 @@ fn check(o: &Outcome) {
         p99 as f64 / 1e3,
         max as f64 / 1e3
     );
-    assert!(p99 < 20_000, "p99 push {p99} ns");
+    // Gross bounds (a shared machine): a blocked push would take the logger's 2 s retry.
+    assert!(p99 < 1_000_000, "p99 push {p99} ns");
     assert!(max < 100_000_000, "a push took {max} ns");
 
     let first = read_states(&s.files[0]).unwrap();

@@ -1,6 +1,6 @@
 //! The daemon with the SocketCAN backend against `rig sim-node` on vcan0, closed loop over the real
 //! kernel CAN stack of a QEMU guest (Debian's kernel: can-dev, vcan, can, can-raw). The loop runs at
-//! 100 Hz (a config value: TCG timing means nothing) for 3 s of a sine excitation. The checks are on
+//! 50 Hz (a config value: TCG timing means nothing) for 8 s of a 5 Hz sine excitation. The checks are on
 //! function, exactly:
 //! - every fresh sample the daemon logged is, bit for bit, the DBC decoding of a frame the node sent
 //!   (frames in order, at most as new as the SYNC that cycle answered), and within half a resolution
@@ -20,7 +20,26 @@ use rig_daemon::log::read_states;
 use rig_tests::qemu::{base64_decode, rig_binary, QemuGuest};
 
 /// The daemon config in the guest (shared with qemu_can_faults.rs).
-const CONFIG: &str = include_str!("../qemu/can-guest.toml");
+const BASE: &str = include_str!("../qemu/can-guest.toml");
+
+/// The shared guest config at 50 Hz for 8 s: at 100 Hz the emulated node's answer now and then came
+/// after the daemon's next read (each a stale sample and 0.75 s of re-settling), so that in a slow
+/// guest the law hardly ran. The rate is a config value; the checks do not depend on it.
+fn config() -> String {
+    let text = BASE
+        .replace("period_ns = 10000000\n", "period_ns = 20000000\n")
+        .replace("stale_after_ns = 15000000\n", "stale_after_ns = 30000000\n")
+        .replace("duration_s = 3\n", "duration_s = 8\n")
+        // Below a quarter of the 25 Hz Nyquist frequency.
+        .replace("freq_hz = 8.0\n", "freq_hz = 5.0\n")
+        // The estimator's crossover at most 5 % of the rate.
+        + "\n[cycle.estimator]\ncrossover_hz = 2.5\n";
+    assert!(
+        text.contains("period_ns = 20000000") && text.contains("duration_s = 8\n") && text.contains("freq_hz = 5.0"),
+        "can-guest.toml changed"
+    );
+    text
+}
 
 const SCRIPT: &str = r#"
 set -e
@@ -98,7 +117,7 @@ fn daemon_and_sim_node_close_the_loop_over_vcan() {
     let dir = std::env::temp_dir().join(format!("rig-qemu-can-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let cfg_path = dir.join("c.toml");
-    std::fs::write(&cfg_path, CONFIG).unwrap();
+    std::fs::write(&cfg_path, config()).unwrap();
     let dbc = workspace().join("config/can/rig-sensor-node.dbc");
     let guest = QemuGuest::new()
         .modules(&["vcan", "can-raw"])
@@ -108,11 +127,14 @@ fn daemon_and_sim_node_close_the_loop_over_vcan() {
         .memory_mb(512)
         .script(SCRIPT);
     let Some(out) = guest.run_or_skip(240) else { return };
+    if let Some(p) = std::env::var_os("RIG_QEMU_DUMP") {
+        std::fs::write(p, &out.serial).unwrap();
+    }
     out.assert_passed();
     let _ = std::fs::remove_dir_all(&dir);
 
     // The layout the daemon used, compiled on the host from the same files.
-    let mut can: CanConfig = toml::from_str::<toml::Table>(CONFIG).unwrap()["can"].clone().try_into().unwrap();
+    let mut can: CanConfig = toml::from_str::<toml::Table>(&config()).unwrap()["can"].clone().try_into().unwrap();
     can.dbc = dbc;
     let layout = CanLayout::new(&can, &hal::can::layout::load_dbc(&can.dbc).unwrap()).unwrap();
     let sig: Vec<_> = (0..3).map(|i| layout.signal(i).unwrap().clone()).collect();

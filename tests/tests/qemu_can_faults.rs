@@ -1,10 +1,10 @@
 //! CAN fault cases over the real kernel CAN stack of a QEMU guest (the harness of tests/src/qemu.rs,
-//! the setup of qemu_can.rs): one daemon run of 9 s at 100 Hz against `rig sim-node --junk` on vcan0,
+//! the setup of qemu_can.rs): one daemon run of 14 s at 50 Hz against `rig sim-node --junk` on vcan0,
 //! during which the guest script
 //! 1. stops the node (SIGTERM) once it has answered 150 SYNCs, and starts a new one 0.5 s later;
 //! 2. sends junk all along: after each answer the node sends a wrong-DLC frame of the data message's id
 //!    and two frames of unknown ids (a standard id the DBC lacks, the data id as an extended id);
-//! 3. sets vcan0 down once the new node has answered 200 SYNCs, and up again 0.5 s later.
+//! 3. sets vcan0 down once the new node has answered 250 SYNCs (time to re-settle even in a slow guest), and up again 0.5 s later.
 //!
 //! Checked on the daemon's MCAP log, its run summary and the nodes' CSV logs, all returned to the host:
 //! signals go Stale no later than their limit and the loop is fail-safe (bad-sample) within the limit
@@ -21,24 +21,31 @@ use rig_daemon::log::read_states;
 use rig_daemon::safety::FailCause;
 use rig_tests::qemu::{base64_decode, rig_binary, QemuGuest};
 
-const PERIOD_NS: u64 = 10_000_000;
+const PERIOD_NS: u64 = 20_000_000;
 /// The staleness limit here: 40 ms, not the 15 ms of qemu_can.rs. Under TCG on a busy host the time
 /// from a frame's kernel receive stamp to the daemon's read of it now and then passes 15 ms; each
 /// such read is a stale episode and 0.75 s of re-settling, and the scripted faults would land on a
 /// loop that never got back to its law.
 const STALE_NS: u64 = 40_000_000;
 
-/// The daemon config in the guest: the one of qemu_can.rs, run for 9 s with the limit above.
+/// The daemon config in the guest: the one of qemu_can.rs, run for 14 s at 50 Hz with the limit above.
 fn config() -> String {
     let base = include_str!("../qemu/can-guest.toml");
     let text = base
-        .replace("duration_s = 3\n", "duration_s = 9\n")
+        .replace("duration_s = 3\n", "duration_s = 14\n")
+        // 50 Hz, as qemu_can.rs: at 100 Hz a slow guest's node answers too late too often for the
+        // estimator to re-settle between the scripted faults.
+        .replace("period_ns = 10000000\n", "period_ns = 20000000\n")
+        .replace("freq_hz = 8.0\n", "freq_hz = 5.0\n")
         .replace("stale_after_ns = 15000000\n", &format!("stale_after_ns = {STALE_NS}\n"));
     assert!(
-        text.contains("duration_s = 9\n") && text.contains(&format!("stale_after_ns = {STALE_NS}\n")),
+        text.contains("duration_s = 14\n")
+            && text.contains("period_ns = 20000000")
+            && text.contains(&format!("stale_after_ns = {STALE_NS}\n")),
         "tests/qemu/can-guest.toml no longer sets duration_s = 3 and stale_after_ns = 15000000"
     );
-    text
+    // The estimator's crossover at most 5 % of the rate.
+    text + "\n[cycle.estimator]\ncrossover_hz = 2.5\n"
 }
 
 const SCRIPT: &str = r#"
@@ -59,7 +66,7 @@ kill $N1; wait $N1
 sleep 0.5
 rig sim-node --config c.toml --junk --log /tmp/node2.csv 2>/tmp/node2.err &
 N2=$!
-lines /tmp/node2.csv 200
+lines /tmp/node2.csv 250
 ip link set vcan0 down
 sleep 0.5
 ip link set vcan0 up
@@ -152,6 +159,7 @@ fn can_faults_node_loss_junk_frames_and_interface_down() {
     let sent: Vec<[f64; 3]> = node1.iter().chain(&node2).map(decode).collect();
     let mut next = 0usize;
     let mut from_node2 = None;
+    let mut read_answers = Vec::new();
     for i in (0..recs.len()).filter(|&i| fresh(i)) {
         let j = (next..sent.len()).find(|&j| same(values(i), sent[j])).unwrap_or_else(|| {
             panic!("cycle {i}: logged {:?} ({:?}) is no frame a node sent after answer {next}", values(i), recs[i])
@@ -159,6 +167,7 @@ fn can_faults_node_loss_junk_frames_and_interface_down() {
         if j >= node1.len() && from_node2.is_none() {
             from_node2 = Some(i);
         }
+        read_answers.push(j);
         next = j + 1;
     }
     let summary = out.serial.lines().find(|l| l.trim_start().starts_with("can ")).expect("the summary's can line");
@@ -167,16 +176,21 @@ fn can_faults_node_loss_junk_frames_and_interface_down() {
     let junk_sent: u64 = node1.iter().chain(&node2).map(|a| a.junk).sum();
     let junk_answers = node1.iter().chain(&node2).filter(|a| a.junk > 0).count() as u64;
     assert_eq!(junk_sent, 3 * junk_answers, "three junk frames after each answer");
-    // The answers to the last SYNC (sent by the final fail-safe write) and the one being read as the
-    // loop stopped may not have been taken in.
+    // Junk follows each answer; the daemon counts the junk of every answer it read (but for the
+    // last two, whose junk may arrive after its last read) and never more than was sent. Answers it
+    // never read (queued as vcan0 went down, or after its last cycle) take their junk with them.
+    let read_junk = read_answers.iter().filter(|&&j| {
+        let all: Vec<&Answer> = node1.iter().chain(&node2).collect();
+        all[j].junk > 0
+    });
+    let read_junk = read_junk.count() as u64;
     assert!(
-        bad_dlc + 2 >= junk_answers && bad_dlc <= junk_answers,
-        "{bad_dlc} wrong-DLC frames counted of {junk_answers}"
+        bad_dlc + 2 >= read_junk && bad_dlc <= junk_answers,
+        "{bad_dlc} wrong-DLC frames counted: {read_junk} answers read, {junk_answers} sent"
     );
     assert!(
-        unknown + 4 >= 2 * junk_answers && unknown <= 2 * junk_answers,
-        "{unknown} unknown-id frames of {}",
-        2 * junk_answers
+        unknown + 4 >= 2 * read_junk && unknown <= 2 * junk_answers,
+        "{unknown} unknown-id frames counted: {read_junk} answers read, {junk_answers} sent"
     );
     assert_eq!(ids, 2, "two unknown ids: {summary}");
 
