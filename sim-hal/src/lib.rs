@@ -113,6 +113,17 @@ pub struct PreparedExcitation {
 }
 
 impl PreparedExcitation {
+    /// Validate `e` for the control period and build its drive at the physics step: all a prepared
+    /// excitation depends on is this timing (the bed and the quarter car share it).
+    pub fn new(e: Excitation, period_ns: u64, physics_step_ns: u64) -> Result<PreparedExcitation, SimError> {
+        e.validate(period_ns)?;
+        Ok(PreparedExcitation {
+            drive: BaseDrive::new(&e, period_ns, physics_step_ns),
+            base: e.motion(0.0),
+            excitation: e,
+        })
+    }
+
     /// The excitation it holds.
     pub fn excitation(&self) -> &Excitation {
         &self.excitation
@@ -216,12 +227,7 @@ impl SimRig {
     /// Build everything [`SimRig::swap_excitation`] needs for `e` ahead of time (this allocates; the
     /// swap does not), so a real-time runner can switch excitations at a cycle boundary.
     pub fn prepare_excitation(&self, e: Excitation) -> Result<PreparedExcitation, SimError> {
-        e.validate(self.cfg.period_ns)?;
-        Ok(PreparedExcitation {
-            drive: BaseDrive::new(&e, self.cfg.period_ns, self.cfg.physics_step_ns),
-            base: e.motion(0.0),
-            excitation: e,
-        })
+        PreparedExcitation::new(e, self.cfg.period_ns, self.cfg.physics_step_ns)
     }
 
     /// Switch to a prepared excitation now, as [`SimRig::set_excitation`] does, without allocating or

@@ -258,12 +258,7 @@ impl QuarterCarRig {
     /// excitation depends only on the timing, so one prepared by a `SimRig` of the same `period_ns`
     /// and `physics_step_ns` serves too.
     pub fn prepare_excitation(&self, e: Excitation) -> Result<PreparedExcitation, SimError> {
-        e.validate(self.cfg.period_ns)?;
-        Ok(PreparedExcitation {
-            drive: BaseDrive::new(&e, self.cfg.period_ns, self.cfg.physics_step_ns),
-            base: e.motion(0.0),
-            excitation: e,
-        })
+        PreparedExcitation::new(e, self.cfg.period_ns, self.cfg.physics_step_ns)
     }
 
     /// Switch the road to a prepared excitation now, keeping the time; its clock starts at 0 now.
