@@ -5,6 +5,9 @@
 # every 10 s, then checks the log: every injected fault has its start and end event, every law
 # switch is in it, replay is bit-identical. Prints the figures docs/performance.md records.
 #   bench/soak.sh [seconds]        (run from the repository root; builds the release binary)
+#   SOAK_CPU=1 bench/soak.sh 1800  pins the daemon (all its threads, and the client) to that core and its
+#                                  RT thread there too (rt.cpu): the rest of the machine's work stays off it
+#                                  when started under `taskset -c <other cores>`.
 set -euo pipefail
 SOAK_S=${1:-1800}
 OUT=${SOAK_OUT:-out/soak}
@@ -15,6 +18,12 @@ RIG=target/release/rig
 # default.toml's two durations (the log sweep's and the run's) both become the soak's length.
 sed -e "s|dir = \"out/logs\"|dir = \"$OUT/logs\"|" -e "s|^duration_s = 30.0|duration_s = $SOAK_S|" \
     config/default.toml > "$OUT/soak.toml"
+PIN=()
+if [ -n "${SOAK_CPU:-}" ]; then
+    sed -i "s|^# cpu = 1 .*|cpu = $SOAK_CPU|" "$OUT/soak.toml"
+    grep -q "^cpu = $SOAK_CPU" "$OUT/soak.toml" || { echo "soak: could not set rt.cpu in $OUT/soak.toml" >&2; exit 1; }
+    PIN=(taskset -c "$SOAK_CPU")
+fi
 cat >> "$OUT/soak.toml" <<TOML
 
 # The random fault schedule.
@@ -31,7 +40,7 @@ enabled = true
 socket = "$OUT/control.sock"
 TOML
 "$RIG" check-config "$OUT/soak.toml"
-"$RIG" run --config "$OUT/soak.toml" --duration "$SOAK_S" --summary-json "$OUT/summary.json" > "$OUT/summary.txt" 2>&1 &
+"${PIN[@]}" "$RIG" run --config "$OUT/soak.toml" --duration "$SOAK_S" --summary-json "$OUT/summary.json" > "$OUT/summary.txt" 2>&1 &
 PID=$!
 # The control-socket client: its own process, counting what it was answered.
 (
@@ -40,11 +49,11 @@ PID=$!
     while kill -0 $PID 2>/dev/null; do
         n=$((n + 1))
         if [ $((n % 30)) -eq 0 ]; then args=(set-law "${laws[$(( (n / 30) % 2 ))]}"); else args=(status); fi
-        rc=0; "$RIG" ctl --socket "$OUT/control.sock" "${args[@]}" > /dev/null 2>&1 || rc=$?
+        rc=0; "${PIN[@]}" "$RIG" ctl --socket "$OUT/control.sock" "${args[@]}" > /dev/null 2>&1 || rc=$?
         case $rc in 0) ok=$((ok + 1));; 1) refused=$((refused + 1));; *) unreachable=$((unreachable + 1));; esac
         if [ $((n % 300)) -eq 0 ]; then
             for _ in $(seq 1000); do echo '{"cmd":"status"}'; done |
-                python3 -c 'import socket,sys; s=socket.socket(socket.AF_UNIX); s.connect(sys.argv[1]); s.sendall(sys.stdin.buffer.read()); s.shutdown(socket.SHUT_WR); print(sum(1 for l in s.makefile() if ""ok":true" in l))' \
+                python3 -c 'import json,socket,sys; s=socket.socket(socket.AF_UNIX); s.connect(sys.argv[1]); s.sendall(sys.stdin.buffer.read()); s.shutdown(socket.SHUT_WR); print(sum(1 for l in s.makefile() if json.loads(l).get("ok")))' \
                     "$OUT/control.sock" >> "$OUT/bursts.txt" 2>&1 || true
         fi
         sleep 1

@@ -7,11 +7,17 @@
 //!   velocity, then the monotone piecewise-linear inverse in current. Below the smallest positive table
 //!   velocity the map uses that velocity (a stalled damper has no force to scale, but the current should
 //!   still follow the demand); above the largest it holds the last column (no extrapolation).
+//! - [`CurrentMapConfig::DamperMap`]: thesis 6.2's way (the "neuro" half of its neuro-fuzzy law): the
+//!   fraction demands a damping coefficient `fraction * c_max_nspm`, the desired force is that times the
+//!   relative velocity, and the current is a [`DamperMap`]'s inverse at that velocity (signed: an
+//!   asymmetric damper is mapped as measured). Where the damper cannot give so little force (an MR
+//!   damper's yield force at 0 A, near zero velocity) the lowest current; so much, the highest.
 //!
 //! `current` never allocates and never panics; the table is copied and checked once, in `new`.
 
 use serde::{Deserialize, Serialize};
 
+use crate::damper_map::{DamperMap, DamperMapConfig};
 use crate::error::{check_positive, check_range};
 use crate::ParamError;
 
@@ -41,6 +47,20 @@ pub enum CurrentMapConfig {
     Calibrated {
         /// The map.
         table: DamperTable,
+    },
+    /// A damping coefficient `fraction * c_max_nspm` through a damper map's inverse.
+    DamperMap {
+        /// The damping coefficient at fraction 1, N s/m (finite, > 0). With the fuzzy law, its
+        /// `c_max_nspm`.
+        c_max_nspm: f64,
+        /// A map file (JSON, a [`DamperMapConfig`] as `rig damper-map` writes it), relative to the config
+        /// file. The daemon reads it when it loads the config and puts it in `map`, so that a log's
+        /// config holds the map itself; a config with `file` still unread cannot build a map.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        file: Option<String>,
+        /// The map itself (`kind = "table"` with its grid, or `"mlp"` with both networks).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        map: Option<Box<DamperMapConfig>>,
     },
 }
 
@@ -128,6 +148,27 @@ impl CurrentMapConfig {
                 Ok(())
             }
             CurrentMapConfig::Calibrated { table } => table.validate(),
+            CurrentMapConfig::DamperMap { c_max_nspm, file, map } => {
+                check_positive("current_map.c_max_nspm", *c_max_nspm)?;
+                match (file, map) {
+                    (Some(f), Some(_)) => Err(ParamError::new(
+                        "current_map.file",
+                        f,
+                        "is given beside current_map.map: give the map inline or by file, not both",
+                    )),
+                    (Some(f), None) => Err(ParamError::new(
+                        "current_map.file",
+                        f,
+                        "has not been read: load the config with `rig` (which reads the file), or give current_map.map inline",
+                    )),
+                    (None, None) => Err(ParamError::new(
+                        "current_map.map",
+                        "missing",
+                        "give current_map.file = \"MAP.json\" (written by `rig damper-map`) or the map inline",
+                    )),
+                    (None, Some(m)) => DamperMap::new(m).map(drop),
+                }
+            }
         }
     }
 }
@@ -136,6 +177,7 @@ impl CurrentMapConfig {
 enum Map {
     Linear { i_max: f64 },
     Calibrated { table: DamperTable, v_floor: f64 },
+    Damper { map: Box<DamperMap>, c_max: f64 },
 }
 
 /// The map: fraction (and relative velocity) to current.
@@ -168,6 +210,11 @@ impl CurrentMap {
                 let v_floor = table.velocities_mps.iter().copied().find(|&v| v > 0.0).unwrap_or(f64::MIN_POSITIVE);
                 Map::Calibrated { table: table.clone(), v_floor }
             }
+            CurrentMapConfig::DamperMap { c_max_nspm, map, .. } => {
+                // validate() refused a missing map; this only keeps `new` total.
+                let m = map.as_ref().ok_or_else(|| ParamError::new("current_map.map", "missing", "give the map"))?;
+                Map::Damper { map: Box::new(DamperMap::new(m)?), c_max: *c_max_nspm }
+            }
         };
         Ok(Self { map })
     }
@@ -177,15 +224,21 @@ impl CurrentMap {
         match &self.map {
             Map::Linear { i_max } => *i_max,
             Map::Calibrated { table, .. } => table.currents_a[table.currents_a.len() - 1],
+            Map::Damper { map, .. } => map.current_range().1,
         }
     }
 
     /// The current for damping `fraction` (clamped to [0, 1]; NaN counts as 0) at relative velocity
-    /// `v_rel` (m/s, sign ignored; NaN counts as 0, i.e. the velocity floor).
+    /// `v_rel` (m/s; NaN counts as 0: for the calibrated table the velocity floor; its sign matters to
+    /// the damper map only).
     pub fn current(&self, fraction: f64, v_rel: f64) -> f64 {
         let fraction = if fraction.is_nan() { 0.0 } else { fraction.clamp(0.0, 1.0) };
         match &self.map {
             Map::Linear { i_max } => fraction * i_max,
+            Map::Damper { map, c_max } => {
+                let v = if v_rel.is_nan() { 0.0 } else { v_rel };
+                map.current(v, fraction * c_max * v).current_a
+            }
             Map::Calibrated { table, v_floor } => {
                 let (j, t) = Self::column(table, *v_floor, v_rel);
                 let force = |i: usize| {
@@ -217,10 +270,12 @@ impl CurrentMap {
     }
 
     /// The table's force at `|v_rel|` (floored and clamped as in [`CurrentMap::current`]) and `current_a`
-    /// (clamped to the table), bilinear; `None` for the linear map. For logging predicted forces.
+    /// (clamped to the table), bilinear; the damper map's forward force at signed `v_rel`; `None` for
+    /// the linear map. For logging predicted forces.
     pub fn force(&self, v_rel: f64, current_a: f64) -> Option<f64> {
         match &self.map {
             Map::Linear { .. } => None,
+            Map::Damper { map, .. } => Some(map.force(v_rel, current_a)),
             Map::Calibrated { table, v_floor } => {
                 let (j, t) = Self::column(table, *v_floor, v_rel);
                 let c = if current_a.is_nan() { table.currents_a[0] } else { current_a };
@@ -332,6 +387,86 @@ mod tests {
         assert!(m.current(0.6, 0.0) > 0.0 && m.current(0.6, 0.0) < 0.4);
         assert_eq!(m.current(f64::NAN, 0.1), 0.0);
         assert_eq!(m.current(7.0, 0.1), 0.4);
+    }
+
+    /// The model on a signed grid, as a damper map table.
+    fn damper_map(c_max_nspm: f64) -> CurrentMapConfig {
+        let t = table();
+        let mut velocities_mps: Vec<f64> = t.velocities_mps.iter().rev().map(|v| -v).collect();
+        velocities_mps.extend(&t.velocities_mps[1..]);
+        let forces_n = t.currents_a.iter().map(|&i| velocities_mps.iter().map(|&v| model(v, i)).collect()).collect();
+        let grid = crate::ForceGrid { currents_a: t.currents_a, velocities_mps, forces_n };
+        CurrentMapConfig::DamperMap { c_max_nspm, file: None, map: Some(Box::new(DamperMapConfig::Table { grid })) }
+    }
+
+    #[test]
+    fn damper_map_gives_the_demanded_damping_coefficient() {
+        let cfg = damper_map(300.0);
+        let m = CurrentMap::new(&cfg).unwrap();
+        assert_eq!(m.i_max(), 0.4);
+        let (mut reached, mut low, mut high) = (0, 0, 0);
+        for k in -200..=200 {
+            let v = 0.5 * (k as f64 / 200.0).powi(3);
+            for q in 0..=20 {
+                let fraction = q as f64 / 20.0;
+                let i = m.current(fraction, v);
+                assert!((0.0..=0.4).contains(&i), "{i}");
+                let want = fraction * 300.0 * v;
+                let (f0, f1) = (m.force(v, 0.0).unwrap(), m.force(v, 0.4).unwrap());
+                // The force the map says this current gives: the demanded one where the damper can.
+                if v != 0.0 && want.abs() > f0.abs() && want.abs() < f1.abs() {
+                    let got = m.force(v, i).unwrap();
+                    assert!(
+                        (got - want).abs() < 1e-9 * want.abs().max(1.0),
+                        "v {v} fraction {fraction}: {got} vs {want}"
+                    );
+                    reached += 1;
+                } else if want.abs() <= f0.abs() {
+                    assert_eq!(i, 0.0, "below the 0 A force at {v}: the lowest current");
+                    low += 1;
+                } else {
+                    assert_eq!(i, 0.4, "beyond the I_max force at {v}: the highest current");
+                    high += 1;
+                }
+            }
+        }
+        // Every regime occurred: the yield force wins at low speed, 300 N s/m beats the damper at high.
+        assert!(reached > 1000 && low > 100 && high > 100, "{reached} {low} {high}");
+        assert_eq!(m.current(f64::NAN, 0.1), 0.0);
+        assert_eq!(m.current(1.0, f64::NAN), m.current(1.0, 0.0));
+    }
+
+    #[test]
+    fn damper_map_config_errors_and_toml() {
+        let param = |c: CurrentMapConfig| CurrentMap::new(&c).unwrap_err().param;
+        let CurrentMapConfig::DamperMap { map, .. } = damper_map(1.0) else { unreachable!() };
+        let dm = |c: f64, file: Option<&str>, map: Option<Box<DamperMapConfig>>| CurrentMapConfig::DamperMap {
+            c_max_nspm: c,
+            file: file.map(String::from),
+            map,
+        };
+        assert_eq!(param(dm(0.0, None, map.clone())), "current_map.c_max_nspm");
+        assert_eq!(param(dm(f64::NAN, None, map.clone())), "current_map.c_max_nspm");
+        assert_eq!(param(dm(1.0, None, None)), "current_map.map");
+        let e = CurrentMap::new(&dm(1.0, Some("m.json"), None)).unwrap_err();
+        assert_eq!(e.param, "current_map.file");
+        assert!(e.to_string().contains("has not been read"), "{e}");
+        let e = CurrentMap::new(&dm(1.0, Some("m.json"), map.clone())).unwrap_err();
+        assert!(e.to_string().contains("not both"), "{e}");
+        // A bad grid is named as the map's.
+        let mut bad = map.clone().unwrap();
+        if let DamperMapConfig::Table { grid } = bad.as_mut() {
+            grid.forces_n[3][15] = grid.forces_n[2][15];
+        }
+        assert!(param(dm(1.0, None, Some(bad))).starts_with("damper_map.grid.forces_n"));
+        // TOML: the map is a sub-table, the file form has no map.
+        let text = toml::to_string(&dm(500.0, None, map.clone())).unwrap();
+        assert!(text.contains("kind = \"damper-map\"") && text.contains("[map]"), "{text}");
+        assert_eq!(toml::from_str::<CurrentMapConfig>(&text).unwrap(), dm(500.0, None, map));
+        let f: CurrentMapConfig =
+            toml::from_str("kind = \"damper-map\"\nc_max_nspm = 8000.0\nfile = \"a.json\"\n").unwrap();
+        assert_eq!(f, dm(8000.0, Some("a.json"), None));
+        assert!(toml::from_str::<CurrentMapConfig>("kind = \"damper-map\"\nc_max = 1.0\n").is_err());
     }
 
     #[test]

@@ -499,6 +499,7 @@ impl Estimator {
             v_rel,
             v_mass,
             v_base,
+            a_mass: am,
             sx: self.sx.update(x_est),
             sv: self.sv.update(v_rel),
             s_vmass: self.s_vmass.update(v_mass),
@@ -583,7 +584,7 @@ fn plain_sign(x: f64) -> i8 {
 }
 
 /// States taken from the true values (simulation runs that decide on the true signs): signs without
-/// hysteresis (`sign(0) = +1`), `valid = true`.
+/// hysteresis (`sign(0) = +1`), `valid = true`; `a_mass` 0 (set it with [`States::with_a_mass`]).
 pub fn truth_states(t_ns: u64, x_rel: f64, v_rel: f64, v_mass: f64, v_base: f64) -> States {
     States {
         t_ns,
@@ -596,6 +597,7 @@ pub fn truth_states(t_ns: u64, x_rel: f64, v_rel: f64, v_mass: f64, v_base: f64)
         s_vmass: plain_sign(v_mass),
         s_vbase: plain_sign(v_base),
         valid: true,
+        a_mass: 0.0,
     }
 }
 

@@ -2,10 +2,11 @@
 //!
 //! Every law maps [`States`] to a [`Demand`]: a damping fraction of zeta_max and the branch that fired.
 //! Laws decide on the hysteresis signs the estimator provides, never on raw noisy values (LRD, which
-//! compares a magnitude against a threshold, is the one exception). They hold no clock and allocate
-//! nothing.
+//! compares a magnitude against a threshold, and the fuzzy law, which grades the values themselves, are
+//! the exceptions). They hold no clock and allocate nothing.
 
 use crate::error::{check_positive, check_range};
+use crate::fuzzy::{FuzzyConfig, FuzzyInputs, FuzzyLaw};
 use crate::{Branch, Demand, ParamError, States};
 
 /// A law and its parameters, as configured. Serialised with a `law` tag, e.g. `law = "nrs"`.
@@ -61,6 +62,13 @@ pub enum LawKind {
         #[serde(default)]
         beta: f64,
     },
+    /// The hybrid fuzzy law of thesis 6.2 ([`crate::fuzzy`]): a damping coefficient C in
+    /// [`FuzzyConfig::c_min_nspm`, `c_max_nspm`] from the sprung mass's velocity and acceleration, the
+    /// lower end's velocity (`v_base`: the unsprung mass on a 2-DOF rig, the base on the bed) and the
+    /// relative velocity, demanded as the fraction C / `c_max_nspm`; so `c_max_nspm` should be the
+    /// damping the current map gives at fraction 1 (the damper's C_max). Its parameters sit beside
+    /// `law = "fuzzy"`, all optional (docs/fuzzy.md).
+    Fuzzy(FuzzyConfig),
 }
 
 fn one() -> f64 {
@@ -71,7 +79,7 @@ fn gamma_default() -> f64 {
 }
 
 /// Names accepted for `law`, for error messages and `--help`.
-pub const LAW_NAMES: &[&str] = &["passive", "rakheja-sankar", "nrs", "skyhook", "groundhook", "lrd"];
+pub const LAW_NAMES: &[&str] = &["passive", "rakheja-sankar", "nrs", "skyhook", "groundhook", "lrd", "fuzzy"];
 
 impl LawKind {
     /// Short, stable name (the serde tag).
@@ -83,6 +91,7 @@ impl LawKind {
             LawKind::Skyhook { .. } => "skyhook",
             LawKind::Groundhook { .. } => "groundhook",
             LawKind::Lrd { .. } => "lrd",
+            LawKind::Fuzzy(_) => "fuzzy",
         }
     }
 
@@ -95,6 +104,7 @@ impl LawKind {
             LawKind::Skyhook { .. } => 3,
             LawKind::Groundhook { .. } => 4,
             LawKind::Lrd { .. } => 5,
+            LawKind::Fuzzy(_) => 6,
         }
     }
 
@@ -107,6 +117,7 @@ impl LawKind {
             "skyhook" => LawKind::Skyhook { beta: 0.0 },
             "groundhook" => LawKind::Groundhook { beta: 0.0 },
             "lrd" => LawKind::Lrd { delta_m: 1e-3, beta: 0.0 },
+            "fuzzy" => LawKind::Fuzzy(FuzzyConfig::default()),
             other => return Err(ParamError::new("law", other, format!("must be one of {}", LAW_NAMES.join(", ")))),
         })
     }
@@ -134,10 +145,19 @@ impl LawKind {
                 check_positive("law.delta_m", delta_m)?;
                 check_range("law.beta", beta, 0.0, 1.0).map(drop)
             }
+            // The fuzzy config names its fields `fuzzy.*`; here they are the law's.
+            LawKind::Fuzzy(cfg) => cfg.validate().map_err(|mut e| {
+                if let Some(rest) = e.param.strip_prefix("fuzzy.") {
+                    e.param = format!("law.{rest}");
+                    e.allowed = e.allowed.replace("fuzzy.", "law.");
+                }
+                e
+            }),
         }
     }
 
-    /// Set one parameter by name (`beta`, `gamma`, `fraction`, `delta_m`), validating the result.
+    /// Set one parameter by name (`beta`, `gamma`, `fraction`, `delta_m`; the fuzzy law's output range
+    /// `c_min_nspm`, `c_max_nspm`), validating the result.
     pub fn with_param(mut self, key: &str, value: f64) -> Result<LawKind, ParamError> {
         let slot = match (&mut self, key) {
             (LawKind::Passive { fraction }, "fraction") => fraction,
@@ -148,6 +168,8 @@ impl LawKind {
             | (LawKind::Lrd { beta, .. }, "beta") => beta,
             (LawKind::Nrs { gamma, .. }, "gamma") => gamma,
             (LawKind::Lrd { delta_m, .. }, "delta_m") => delta_m,
+            (LawKind::Fuzzy(c), "c_min_nspm") => &mut c.c_min_nspm,
+            (LawKind::Fuzzy(c), "c_max_nspm") => &mut c.c_max_nspm,
             (law, key) => {
                 return Err(ParamError::new(
                     format!("law.{key}"),
@@ -172,6 +194,8 @@ impl LawKind {
             | (LawKind::Lrd { beta, .. }, "beta") => Some(beta),
             (LawKind::Nrs { gamma, .. }, "gamma") => Some(gamma),
             (LawKind::Lrd { delta_m, .. }, "delta_m") => Some(delta_m),
+            (LawKind::Fuzzy(c), "c_min_nspm") => Some(c.c_min_nspm),
+            (LawKind::Fuzzy(c), "c_max_nspm") => Some(c.c_max_nspm),
             _ => None,
         }
     }
@@ -182,13 +206,14 @@ impl LawKind {
             LawKind::Passive { .. } => &["fraction"],
             LawKind::Nrs { .. } => &["beta", "gamma"],
             LawKind::Lrd { .. } => &["delta_m", "beta"],
+            LawKind::Fuzzy(_) => &["c_min_nspm", "c_max_nspm"],
             _ => &["beta"],
         }
     }
 
     /// Damping fractions the law applies in the four quadrants of x_r = A cos(psi) (Q1: x_r > 0, x_r' < 0;
     /// Q2: both < 0; Q3: x_r < 0, x_r' > 0; Q4: both > 0), for the method of averaging. `None` for laws that
-    /// do not switch on the x_r / x_r' quadrant (skyhook, groundhook, LRD).
+    /// do not switch on the x_r / x_r' quadrant (skyhook, groundhook, LRD, fuzzy).
     pub fn quadrant_fractions(&self) -> Option<[f64; 4]> {
         match *self {
             LawKind::Passive { fraction } => Some([fraction; 4]),
@@ -203,13 +228,19 @@ impl LawKind {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Law {
     kind: LawKind,
+    /// The built fuzzy law (its rule-set mask precomputed) when `kind` is fuzzy.
+    fuzzy: Option<FuzzyLaw>,
 }
 
 impl Law {
     /// Validate `kind` and build the law.
     pub fn new(kind: LawKind) -> Result<Law, ParamError> {
         kind.validate()?;
-        Ok(Law { kind })
+        let fuzzy = match &kind {
+            LawKind::Fuzzy(cfg) => Some(FuzzyLaw::new(cfg)?),
+            _ => None,
+        };
+        Ok(Law { kind, fuzzy })
     }
 
     /// The law's configuration.
@@ -258,6 +289,11 @@ impl Law {
                     d(beta, Branch::Low)
                 }
             }
+            LawKind::Fuzzy(_) => match &self.fuzzy {
+                Some(f) => d(f.fraction_of_max(f.damping(&FuzzyInputs::from_states(s, s.a_mass))), Branch::Fuzzy),
+                // `new` always builds it for a fuzzy kind; the passive off state if not.
+                None => d(0.0, Branch::Fuzzy),
+            },
         }
     }
 }
@@ -410,6 +446,67 @@ mod tests {
     }
 
     #[test]
+    fn fuzzy_law_demands_its_centroid_over_c_max() {
+        // The law in the cycle is FuzzyLaw's damping (tested against hand-computed Mamdani results in
+        // fuzzy/tests.rs) over C_max, fed v_mass, v_base (the lower end), v_rel and a_mass from the states.
+        let cfg = FuzzyConfig { c_max_nspm: 8000.0, ..Default::default() };
+        let mut law = Law::new(LawKind::Fuzzy(cfg)).unwrap();
+        let reference = FuzzyLaw::new(&cfg).unwrap();
+        let mut rng = crate::rng::SplitMix64::new(104);
+        let mut seen = (f64::INFINITY, f64::NEG_INFINITY);
+        for _ in 0..2000 {
+            let (v2, v1, a2) = (rng.normal() * 0.3, rng.normal() * 0.3, rng.normal() * 4.0);
+            let s = crate::truth_states(0, 0.0, v2 - v1, v2, v1).with_a_mass(a2);
+            let got = law.decide(&s);
+            let c = reference.damping(&FuzzyInputs { v_mass: v2, v_unsprung: v1, a_mass: a2, v_rel: v2 - v1 });
+            assert_eq!(got, Demand { fraction: c / 8000.0, branch: Branch::Fuzzy }, "at {v2} {v1} {a2}");
+            seen = (seen.0.min(got.fraction), seen.1.max(got.fraction));
+        }
+        // The output moved over a good part of its range: centroids span [0.13, 0.87] of [C_min, C_max],
+        // but with all three tables on, any input near 0 votes "medium" (docs/fuzzy.md), so random
+        // inputs reach the top more easily than the bottom.
+        assert!(seen.1 > 0.8 && seen.1 - seen.0 > 0.3, "{seen:?}");
+        // The acceleration reaches the law: with only Table 16 enabled, a_mass alone moves the output.
+        let only_acc = FuzzyConfig {
+            rule_sets: crate::fuzzy::RuleSets {
+                sprung_velocity: false,
+                unsprung_velocity: false,
+                sprung_acceleration: true,
+            },
+            ..cfg
+        };
+        let mut law = Law::new(LawKind::Fuzzy(only_acc)).unwrap();
+        let s = crate::truth_states(0, 0.0, 0.3, 0.1, -0.2);
+        assert_ne!(law.decide(&s.with_a_mass(5.0)).fraction, law.decide(&s.with_a_mass(-5.0)).fraction);
+    }
+
+    #[test]
+    fn fuzzy_law_config_and_params() {
+        #[derive(serde::Deserialize)]
+        struct Doc {
+            law: LawKind,
+        }
+        let doc: Doc = toml::from_str("[law]\nlaw = \"fuzzy\"\n").unwrap();
+        assert_eq!(doc.law, LawKind::Fuzzy(FuzzyConfig::default()));
+        assert_eq!(doc.law, LawKind::from_name("fuzzy").unwrap());
+        let doc: Doc = toml::from_str("[law]\nlaw = \"fuzzy\"\nc_max_nspm = 6000.0\n").unwrap();
+        assert_eq!(doc.law.param("c_max_nspm"), Some(6000.0));
+        assert_eq!((doc.law.id(), doc.law.name()), (6, "fuzzy"));
+        assert!(toml::from_str::<Doc>("[law]\nlaw = \"fuzzy\"\nbeta = 0.1\n").is_err());
+        // Errors name the law's parameter, as the config spells it.
+        let bad = LawKind::Fuzzy(FuzzyConfig { c_min_nspm: 9000.0, c_max_nspm: 8000.0, ..Default::default() });
+        let e = Law::new(bad).unwrap_err();
+        assert_eq!(e.param, "law.c_max_nspm");
+        assert!(e.to_string().contains("law.c_min_nspm = 9000"), "{e}");
+        let k = LawKind::from_name("fuzzy").unwrap().with_param("c_max_nspm", 16000.0).unwrap();
+        assert_eq!(k.param("c_max_nspm"), Some(16000.0));
+        let e = k.with_param("beta", 0.1).unwrap_err();
+        assert!(e.to_string().contains("c_min_nspm, c_max_nspm"), "{e}");
+        assert!(k.with_param("c_min_nspm", -1.0).is_err());
+        assert_eq!(k.quadrant_fractions(), None);
+    }
+
+    #[test]
     fn passive_constant() {
         assert_eq!(
             decide(LawKind::Passive { fraction: 0.4 }, st(1, 1)),
@@ -427,7 +524,7 @@ mod tests {
         let e = Law::new(LawKind::Lrd { delta_m: -1.0, beta: 0.0 }).unwrap_err();
         assert_eq!(e.param, "law.delta_m");
         assert!(Law::new(LawKind::Passive { fraction: f64::NAN }).is_err());
-        let e = LawKind::from_name("fuzzy").unwrap_err();
+        let e = LawKind::from_name("fuzzzy").unwrap_err();
         assert!(e.to_string().contains("rakheja-sankar"), "{e}");
         let e = LawKind::from_name("rs").unwrap().with_param("gamma", 0.5).unwrap_err();
         assert!(e.to_string().contains("beta"), "{e}");

@@ -16,6 +16,9 @@ pub struct States {
     pub v_mass: f64,
     /// Absolute velocity of the base (or of the unsprung mass on a 2-DOF rig) y', m/s.
     pub v_base: f64,
+    /// Absolute acceleration of the sprung mass x'', m/s^2: the mass accelerometer with its lag
+    /// compensated (the estimator's), or the plant's (truth). Only the fuzzy law reads it.
+    pub a_mass: f64,
     /// Sign of `x_rel` with hysteresis: +1 or -1.
     pub sx: i8,
     /// Sign of `v_rel` with hysteresis: +1 or -1.
@@ -26,6 +29,14 @@ pub struct States {
     pub s_vbase: i8,
     /// False while filters settle; a law's output is not used then (the fail-safe current is).
     pub valid: bool,
+}
+
+impl States {
+    /// These states with the sprung mass's absolute acceleration set to `a_mass` (m/s^2).
+    pub fn with_a_mass(mut self, a_mass: f64) -> Self {
+        self.a_mass = a_mass;
+        self
+    }
 }
 
 /// Which rule of a law fired; logged with every cycle.
@@ -43,6 +54,8 @@ pub enum Branch {
     Low = 3,
     /// Very low damping (Gamma * beta * zeta_max), N-R-S.
     VeryLow = 4,
+    /// A continuous output (the fuzzy law's centroid): no single rule fired.
+    Fuzzy = 5,
 }
 
 impl Branch {
@@ -54,6 +67,7 @@ impl Branch {
             Branch::High => "high",
             Branch::Low => "low",
             Branch::VeryLow => "very-low",
+            Branch::Fuzzy => "fuzzy",
         }
     }
 }

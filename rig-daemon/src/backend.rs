@@ -103,7 +103,7 @@ impl Backend {
             Backend::Sim(s) if s.signs == SignSource::Truth => {
                 // On the quarter car the truth's base is the unsprung mass: x_b' = stroke rate + x_w'.
                 let t = s.rig.truth();
-                Some(truth_states(t_ns, t.x_rel, t.v_rel, t.v_rel + t.v_base, t.v_base))
+                Some(truth_states(t_ns, t.x_rel, t.v_rel, t.v_rel + t.v_base, t.v_base).with_a_mass(t.a_mass))
             }
             Backend::Sim(_) | Backend::Comedi(_) | Backend::Can(_) => None,
         }

@@ -156,6 +156,7 @@ fn sweep_vs_numpy(a: &BenchArgs, cycle: &CycleConfig) -> anyhow::Result<()> {
         amplitude_m: 2e-3,
         settle_s: a.sweep_seconds * 0.5,
         measure_s: a.sweep_seconds * 0.5,
+        c_max_nspm: Vec::new(),
     };
     let t = Instant::now();
     let res = crate::sweep::run_sweep(&cfg, &|| {})?;

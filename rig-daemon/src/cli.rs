@@ -56,6 +56,10 @@ pub enum Command {
     /// Commissioning of the comedi DAQ: device info, each configured channel's raw and calibrated value,
     /// the output ranges (reads only; docs/daq.md).
     DaqCheck(crate::daq_check::DaqCheckArgs),
+    /// Learn a damper map (force from velocity and current, and its inverse) from the config's
+    /// simulated damper, check it on held-out points and write it as JSON for
+    /// `[cycle.current_map] kind = "damper-map"` (docs/damper-maps.md).
+    DamperMap(crate::damper_map_cmd::DamperMapArgs),
 }
 
 /// `rig run` options.
@@ -170,9 +174,17 @@ pub struct SweepArgs {
     /// and `[cycle]` are swept with its law (and its sine's amplitude as Y).
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Comma-separated laws: passive, rakheja-sankar (rs), nrs, skyhook, groundhook, lrd.
+    /// Comma-separated laws: passive, rakheja-sankar (rs), nrs, skyhook, groundhook, lrd, fuzzy.
     #[arg(long, value_delimiter = ',')]
     pub laws: Vec<String>,
+    /// Comma-separated C_max values, N s/m: every law is swept at each (the ideal damper's zeta_max
+    /// from it, the fuzzy law's output range [0, C_max]), and a fig. 104 table (RMS |x''| against RMS
+    /// |x_r|) is printed. Needs the ideal damper.
+    #[arg(long = "c-max", value_delimiter = ',')]
+    pub c_max: Vec<f64>,
+    /// LRD threshold delta, mm.
+    #[arg(long)]
+    pub delta_mm: Option<f64>,
     /// beta for every law that has it.
     #[arg(long)]
     pub beta: Option<f64>,
@@ -331,7 +343,8 @@ fn is_daemon_config(text: &str) -> bool {
 /// A sweep of the rig a daemon config describes: its `[sim]` and `[cycle]`, its law as the one law
 /// swept and, for a sine excitation, its amplitude as Y; points and times stay at the defaults.
 fn sweep_of_daemon_config(text: &str, path: &std::path::Path) -> anyhow::Result<SweepConfig> {
-    let d = crate::config::DaemonConfig::parse(text, path).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut d = crate::config::DaemonConfig::parse(text, path).map_err(|e| anyhow::anyhow!("{e}"))?;
+    d.read_referenced_files().map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     if d.backend.kind != crate::config::BackendKind::Sim {
         bail!(
             "{}: backend.kind = \"{}\": rig sweep simulates; give a config with backend.kind = \"sim\"",
@@ -358,8 +371,11 @@ impl SweepArgs {
                 if is_daemon_config(&text) {
                     sweep_of_daemon_config(&text, path)?
                 } else {
-                    toml::from_str::<SweepConfig>(&text)
-                        .map_err(|e| anyhow::anyhow!("sweep config {}: {e}", path.display()))?
+                    let mut c = toml::from_str::<SweepConfig>(&text)
+                        .map_err(|e| anyhow::anyhow!("sweep config {}: {e}", path.display()))?;
+                    crate::config::read_current_map_file(&mut c.cycle.current_map, "cycle.current_map")
+                        .map_err(|e| anyhow::anyhow!("sweep config {}: {e}", path.display()))?;
+                    c
                 }
             }
             None => SweepConfig::default(),
@@ -410,6 +426,14 @@ impl SweepArgs {
                     *law = law.with_param("gamma", g).map_err(|e| anyhow::anyhow!("--gamma: {e}"))?;
                 }
             }
+            if let Some(d) = self.delta_mm {
+                if law.param_names().contains(&"delta_m") {
+                    *law = law.with_param("delta_m", d * 1e-3).map_err(|e| anyhow::anyhow!("--delta-mm: {e}"))?;
+                }
+            }
+        }
+        if !self.c_max.is_empty() {
+            cfg.c_max_nspm = self.c_max.clone();
         }
         if let Some(spec) = &self.hz {
             cfg.axis = Axis::Hz;

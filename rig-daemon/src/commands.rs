@@ -20,6 +20,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Analyze(a) => crate::analysis::run_cli(&a),
         Command::Export(a) => crate::export::run(&a),
         Command::DaqCheck(a) => crate::daq_check::run(&a),
+        Command::DamperMap(a) => crate::damper_map_cmd::run(&a),
         Command::Sim(a) => sim(&a),
         Command::Replay(a) => replay(&a),
         Command::Ctl(a) => ctl(&a),
@@ -71,7 +72,7 @@ fn sweep(a: &SweepArgs) -> anyhow::Result<()> {
     if let Some(n) = a.threads {
         rayon::ThreadPoolBuilder::new().num_threads(n.max(1)).build_global().context("--threads")?;
     }
-    let total = (cfg.laws.len() * cfg.points.len()) as u64;
+    let total = (cfg.c_max_nspm.len().max(1) * cfg.laws.len() * cfg.points.len()) as u64;
     let bar = if a.quiet { ProgressBar::hidden() } else { ProgressBar::new(total) };
     bar.set_style(
         ProgressStyle::with_template("{spinner} sweep [{bar:40}] {pos}/{len} points, {elapsed} elapsed, eta {eta}")

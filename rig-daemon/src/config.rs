@@ -251,12 +251,45 @@ pub struct DaemonConfig {
     pub can: hal::can::CanConfig,
 }
 
+/// With `kind = "damper-map"` and `file` set: read the map (JSON, as `rig damper-map` writes it) into
+/// `map` and clear `file`. `field` names the table in errors.
+pub fn read_current_map_file(
+    current_map: &mut controllers::current_map::CurrentMapConfig,
+    field: &str,
+) -> Result<(), ConfigError> {
+    let controllers::current_map::CurrentMapConfig::DamperMap { file, map, .. } = current_map else {
+        return Ok(());
+    };
+    let Some(path) = file.clone().filter(|_| map.is_none()) else { return Ok(()) };
+    let bad = |allowed: String| ConfigError::Field { field: format!("{field}.file"), value: path.clone(), allowed };
+    let text = std::fs::read_to_string(&path).map_err(|e| {
+        bad(format!(
+            "cannot be read ({e}): give a map written by `rig damper-map --out`, relative to the working directory"
+        ))
+    })?;
+    let parsed: controllers::DamperMapConfig = serde_json::from_str(&text)
+        .map_err(|e| bad(format!("is not a damper map (the JSON `rig damper-map` writes): {e}")))?;
+    *map = Some(Box::new(parsed));
+    *file = None;
+    Ok(())
+}
+
 impl DaemonConfig {
-    /// Read and parse `path` (no validation beyond types and known keys: see [`DaemonConfig::validate`]).
+    /// Read and parse `path`, and the files it names ([`DaemonConfig::read_referenced_files`]); no
+    /// validation beyond types and known keys: see [`DaemonConfig::validate`].
     pub fn load(path: &Path) -> Result<DaemonConfig, ConfigError> {
         let text =
             std::fs::read_to_string(path).map_err(|source| ConfigError::Read { file: path.to_path_buf(), source })?;
-        DaemonConfig::parse(&text, path)
+        let mut cfg = DaemonConfig::parse(&text, path)?;
+        cfg.read_referenced_files()?;
+        Ok(cfg)
+    }
+
+    /// Read the files a config names by path into the config itself, so that it (and a log's copy of
+    /// it) is self-contained: today `cycle.current_map.file` (a damper map). Paths are relative to
+    /// the working directory, as every path in a config is.
+    pub fn read_referenced_files(&mut self) -> Result<(), ConfigError> {
+        read_current_map_file(&mut self.cycle.current_map, "cycle.current_map")
     }
 
     /// Parse TOML `text` read from `file` (the name is only used in messages).

@@ -101,7 +101,7 @@ impl Topic {
 /// The `/rig/state` table's columns, in order.
 pub const STATE_HEADER: &str = "t_s,t_ns,cycle,a_base_mps2,a_mass_mps2,x_rel_m,force_n,\
 a_base_status,a_mass_status,x_rel_status,force_status,\
-est_t_ns,est_x_rel_m,est_v_rel_mps,est_v_mass_mps,est_v_base_mps,est_sx,est_sv,est_s_vmass,est_s_vbase,est_valid,\
+est_t_ns,est_x_rel_m,est_v_rel_mps,est_v_mass_mps,est_v_base_mps,est_a_mass_mps2,est_sx,est_sv,est_s_vmass,est_s_vbase,est_valid,\
 law_id,law,branch,fraction,requested_a,current_a,fail_safe,read_failed,external_fault,write_failed,\
 a_unsprung_mps2,a_unsprung_status";
 
@@ -455,7 +455,7 @@ fn state_row(b: &mut String, origin: u64, r: &Record) {
     }
     let s = &r.states;
     let _ = write!(b, ",{}", s.t_ns);
-    for x in [s.x_rel, s.v_rel, s.v_mass, s.v_base] {
+    for x in [s.x_rel, s.v_rel, s.v_mass, s.v_base, s.a_mass] {
         b.push(',');
         push_f64(b, x);
     }
@@ -518,6 +518,8 @@ fn params_row(b: &mut String, origin: u64, p: &LoggedParams) {
         }
         LawKind::Nrs { beta, gamma } => (None, Some(beta), Some(gamma), None),
         LawKind::Lrd { delta_m, beta } => (None, Some(beta), None, Some(delta_m)),
+        // Its parameters are a structure (C range, sets, rule tables): in the MCAP's /rig/params.
+        LawKind::Fuzzy(_) => (None, None, None, None),
     };
     for v in [fraction, beta, gamma, delta_m] {
         b.push(',');

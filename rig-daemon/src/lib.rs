@@ -13,6 +13,7 @@ pub mod commands;
 pub mod config;
 pub mod control;
 pub mod cycle;
+pub mod damper_map_cmd;
 pub mod daq_check;
 pub mod events;
 pub mod experiment;

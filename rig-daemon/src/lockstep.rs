@@ -75,7 +75,8 @@ impl Lockstep {
             let t_states = match self.signs {
                 SignSource::Truth => {
                     let t_ns = sample.map_or(0, |s| s.t_ns);
-                    Some(truth_states(t_ns, truth.x_rel, truth.v_rel, truth.v_rel + truth.v_base, truth.v_base))
+                    let s = truth_states(t_ns, truth.x_rel, truth.v_rel, truth.v_rel + truth.v_base, truth.v_base);
+                    Some(s.with_a_mass(truth.a_mass))
                 }
                 SignSource::Estimator => None,
             };

@@ -25,7 +25,8 @@ pub fn sweep_table(res: &SweepResult) -> String {
         }
     );
     for law in &res.laws {
-        let _ = writeln!(s, "\n{} {:?}", law.law, law.params);
+        let at = law.c_max_nspm.map_or(String::new(), |c| format!(" at C_max {c} N s/m"));
+        let _ = writeln!(s, "\n{} {:?}{at}", law.law, law.params);
         let _ = writeln!(
             s,
             "{:>7} {:>7} {:>8} {:>8} {:>8} {:>8} {:>7} {:>7} {:>7} {:>7} {:>7} {:>8} {:>8}",
@@ -74,10 +75,11 @@ pub fn sweep_table(res: &SweepResult) -> String {
     for law in &res.laws {
         let r = &law.rms;
         let opt = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.4}"));
+        let name = law.c_max_nspm.map_or(law.law.clone(), |c| format!("{} {c:.0}", law.law));
         let _ = writeln!(
             s,
             "{:<16} {:>9.4} {:>9.4} {:>9.4} {:>9.4} {:>9} {:>9} {:>4}/{:<3}",
-            law.law,
+            name,
             r.eta,
             r.lambda,
             r.eta_h1,
@@ -88,6 +90,7 @@ pub fn sweep_table(res: &SweepResult) -> String {
             law.points.len()
         );
     }
+    fig_104(&mut s, res);
     if res.laws.iter().any(|l| l.nonsync_points > 0) {
         let _ = writeln!(
             s,
@@ -96,6 +99,49 @@ pub fn sweep_table(res: &SweepResult) -> String {
         );
     }
     s
+}
+
+/// With a C_max list: thesis fig. 104's numbers, one row per C_max, per law the RMS of Max-Max |x''|
+/// (m/s^2) and of |x_r| (m): eta and lambda times w_n^2 Y and Y.
+fn fig_104(s: &mut String, res: &SweepResult) {
+    let mut cs: Vec<f64> = res.laws.iter().filter_map(|l| l.c_max_nspm).collect();
+    cs.dedup();
+    if cs.is_empty() {
+        return;
+    }
+    let mut names: Vec<&str> = Vec::new();
+    for l in &res.laws {
+        if !names.contains(&l.law.as_str()) {
+            names.push(&l.law);
+        }
+    }
+    let wn2y = (std::f64::consts::TAU * res.natural_freq_hz).powi(2) * res.amplitude_m;
+    let _ = writeln!(
+        s,
+        "\nFig. 104: RMS over r = {:.3} .. {:.3} of Max-Max |x''| (m/s^2), |x_r| (m), per C_max (N s/m)",
+        first_r(res),
+        last_r(res)
+    );
+    let _ = write!(s, "{:>8}", "C_max");
+    for n in &names {
+        let _ = write!(s, " {:>22}", n);
+    }
+    let _ = writeln!(s);
+    for c in cs {
+        let _ = write!(s, "{c:>8.0}");
+        for n in &names {
+            match res.laws.iter().find(|l| l.law == *n && l.c_max_nspm == Some(c)) {
+                Some(l) => {
+                    let _ =
+                        write!(s, " {:>22}", format!("{:.3}, {:.5}", l.rms.eta * wn2y, l.rms.lambda * res.amplitude_m));
+                }
+                None => {
+                    let _ = write!(s, " {:>22}", "-");
+                }
+            }
+        }
+        let _ = writeln!(s);
+    }
 }
 
 fn first_r(res: &SweepResult) -> f64 {

@@ -53,6 +53,10 @@ pub struct SweepConfig {
     pub settle_s: f64,
     /// Measured window, s (rounded down to whole excitation periods).
     pub measure_s: f64,
+    /// Largest damping coefficients C_max, N s/m, to sweep every law at (thesis fig. 104): per value the
+    /// ideal damper's zeta_max becomes C_max / (2 m w_n) (the car: 2 m_b w_b) and a fuzzy law's output
+    /// universe [c_min_nspm, C_max]. Empty: the damper and laws as configured.
+    pub c_max_nspm: Vec<f64>,
 }
 
 impl Default for SweepConfig {
@@ -70,6 +74,7 @@ impl Default for SweepConfig {
             amplitude_m: 2e-3,
             settle_s: 4.0,
             measure_s: 4.0,
+            c_max_nspm: Vec::new(),
         }
     }
 }
@@ -139,6 +144,9 @@ pub struct LawSweep {
     pub rms: RmsFigures,
     /// Number of flagged (non-periodic) points.
     pub nonsync_points: usize,
+    /// The C_max this law was swept at (`c_max_nspm` sweeps only), N s/m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub c_max_nspm: Option<f64>,
 }
 
 /// A whole sweep's results (the JSON document; schema in docs/sweep-json.md).
@@ -205,6 +213,19 @@ impl SweepConfig {
         controllers::error::check_positive("sweep.amplitude_m", self.amplitude_m)?;
         controllers::error::check_range("sweep.settle_s", self.settle_s, 0.0, 3600.0)?;
         controllers::error::check_range("sweep.measure_s", self.measure_s, 0.1, 3600.0)?;
+        for (i, &c) in self.c_max_nspm.iter().enumerate() {
+            controllers::error::check_positive(&format!("sweep.c_max_nspm[{i}]"), c)?;
+        }
+        if !self.c_max_nspm.is_empty() && !matches!(self.sim.damper, DamperConfig::Ideal(_)) {
+            return Err(ParamError::new(
+                "sweep.c_max_nspm",
+                format!("{:?}", self.c_max_nspm),
+                format!(
+                    "needs the ideal damper (sim.damper.model = \"ideal\", or --damper ideal), not \"{}\": a modelled MR damper's C_max is its own",
+                    self.sim.damper.model_name()
+                ),
+            ));
+        }
         if self.points.iter().any(|&p| self.measure_s * self.freq_hz(p) < 2.0) {
             return Err(ParamError::new(
                 "sweep.measure_s",
@@ -240,6 +261,28 @@ impl SweepConfig {
             }
             SimModel::QuarterCar => None,
         }
+    }
+
+    /// This sweep at one C_max (see [`SweepConfig::c_max_nspm`]): the ideal damper's zeta_max from it,
+    /// every fuzzy law's upper end set to it, no C_max list.
+    pub fn at_c_max(&self, c: f64) -> Result<SweepConfig, ParamError> {
+        let mut v = self.clone();
+        v.c_max_nspm.clear();
+        let zeta = match self.sim.model {
+            SimModel::Bed => {
+                let p = &self.sim.plant;
+                c / (2.0 * p.mass_kg * (p.stiffness_n_per_m / p.mass_kg).sqrt())
+            }
+            SimModel::QuarterCar => self.sim.quarter_car.damping_ratio(c),
+        };
+        v.sim.damper.set_zeta_max(zeta).map_err(|e| ParamError::new("sweep.c_max_nspm", c, e.to_string()))?;
+        for law in &mut v.laws {
+            if let LawKind::Fuzzy(f) = law {
+                f.c_max_nspm = c;
+            }
+            law.validate()?;
+        }
+        Ok(v)
     }
 
     /// Frequency in Hz of a point given in `axis` units.
@@ -317,29 +360,42 @@ pub fn run_point(cfg: &SweepConfig, law: &LawKind, point_index: usize, p: f64) -
 /// scheduling: the same config gives byte-identical JSON.
 pub fn run_sweep(cfg: &SweepConfig, progress: &(dyn Fn() + Sync)) -> Result<SweepResult, SweepError> {
     cfg.validate()?;
+    // One sweep per C_max (or the one as configured), all their points in one parallel pool.
+    let variants: Vec<(Option<f64>, SweepConfig)> = if cfg.c_max_nspm.is_empty() {
+        vec![(None, cfg.clone())]
+    } else {
+        cfg.c_max_nspm.iter().map(|&c| Ok((Some(c), cfg.at_c_max(c)?))).collect::<Result<_, ParamError>>()?
+    };
     // Build once up front so a bad rig or cycle config fails before any work starts.
-    Lockstep::new(&cfg.sim, &CycleConfig { law: cfg.laws[0], ..cfg.cycle.clone() })?;
-    let jobs: Vec<(usize, usize)> =
-        (0..cfg.laws.len()).flat_map(|l| (0..cfg.points.len()).map(move |p| (l, p))).collect();
+    for (_, v) in &variants {
+        Lockstep::new(&v.sim, &CycleConfig { law: v.laws[0], ..v.cycle.clone() })?;
+    }
+    let (nl, np) = (cfg.laws.len(), cfg.points.len());
+    let jobs: Vec<(usize, usize, usize)> =
+        (0..variants.len()).flat_map(|v| (0..nl).flat_map(move |l| (0..np).map(move |p| (v, l, p)))).collect();
     let results: Vec<Result<PointResult, SweepError>> = jobs
         .par_iter()
-        .map(|&(l, p)| {
-            let r = run_point(cfg, &cfg.laws[l], p, cfg.points[p]);
+        .map(|&(v, l, p)| {
+            let c = &variants[v].1;
+            let r = run_point(c, &c.laws[l], p, c.points[p]);
             progress();
             r
         })
         .collect();
     let mut results = results.into_iter();
-    let mut laws = Vec::with_capacity(cfg.laws.len());
-    for law in &cfg.laws {
-        let points: Vec<PointResult> = results.by_ref().take(cfg.points.len()).collect::<Result<_, _>>()?;
-        laws.push(LawSweep {
-            law: law.name().to_string(),
-            params: *law,
-            rms: rms_figures(&points),
-            nonsync_points: points.iter().filter(|p| p.nonsync_flag).count(),
-            points,
-        });
+    let mut laws = Vec::with_capacity(variants.len() * nl);
+    for (c_max_nspm, v) in &variants {
+        for law in &v.laws {
+            let points: Vec<PointResult> = results.by_ref().take(np).collect::<Result<_, _>>()?;
+            laws.push(LawSweep {
+                law: law.name().to_string(),
+                params: *law,
+                rms: rms_figures(&points),
+                nonsync_points: points.iter().filter(|p| p.nonsync_flag).count(),
+                points,
+                c_max_nspm: *c_max_nspm,
+            });
+        }
     }
     Ok(SweepResult {
         schema: 1,

@@ -145,7 +145,7 @@ fn cause(w: &str) -> Option<FailCause> {
 }
 
 fn branch(w: &str) -> Branch {
-    let all = [Branch::Constant, Branch::Max, Branch::High, Branch::Low, Branch::VeryLow];
+    let all = [Branch::Constant, Branch::Max, Branch::High, Branch::Low, Branch::VeryLow, Branch::Fuzzy];
     *all.iter().find(|b| b.name() == w).unwrap_or_else(|| panic!("branch {w:?}"))
 }
 
@@ -175,6 +175,7 @@ fn record(row: &BTreeMap<String, String>) -> Record {
             v_rel: float(row, "est_v_rel_mps"),
             v_mass: float(row, "est_v_mass_mps"),
             v_base: float(row, "est_v_base_mps"),
+            a_mass: float(row, "est_a_mass_mps2"),
             sx: num(row, "est_sx"),
             sv: num(row, "est_sv"),
             s_vmass: num(row, "est_s_vmass"),
@@ -200,7 +201,7 @@ fn same(a: &Record, b: &Record) -> bool {
 }
 
 const STATE_COLUMNS: &str = "t_s,t_ns,cycle,a_base_mps2,a_mass_mps2,x_rel_m,force_n,a_base_status,a_mass_status,\
-x_rel_status,force_status,est_t_ns,est_x_rel_m,est_v_rel_mps,est_v_mass_mps,est_v_base_mps,est_sx,est_sv,\
+x_rel_status,force_status,est_t_ns,est_x_rel_m,est_v_rel_mps,est_v_mass_mps,est_v_base_mps,est_a_mass_mps2,est_sx,est_sv,\
 est_s_vmass,est_s_vbase,est_valid,law_id,law,branch,fraction,requested_a,current_a,fail_safe,read_failed,\
 external_fault,write_failed,a_unsprung_mps2,a_unsprung_status";
 

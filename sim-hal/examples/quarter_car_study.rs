@@ -7,6 +7,8 @@
 //! - The damper is the ideal controllable one: c = fraction C_max, C_min = 0 (beta = 0), switched
 //!   instantly at each 2 kHz control sample and held for the period (`--lag-ms T` puts a first-order
 //!   lag with a 90 % time of T ms on the damping instead).
+//! - The fuzzy law (6.2, `LawKind::Fuzzy` with the default sets) has [C_min, C_max] = [0, C_max] of
+//!   the run, as the thesis's fig. 104 varies C_max for it too.
 //! - The laws are the daemon's (`controllers::Law`) on the exact states with plain signs
 //!   (`controllers::truth_states`): x_rel = stroke x_b - x_w, v_rel = its rate, v_mass = x_b',
 //!   and v_base = x_w', the unsprung mass velocity, where the 1-DOF law reads the base velocity. So
@@ -22,7 +24,7 @@
 //!   of the stroke over the whole run, reductions against passive at C_max = 12 000 and at 6 000.
 
 use controllers::filters::Biquad;
-use controllers::{truth_states, Law, LawKind};
+use controllers::{truth_states, FuzzyConfig, Law, LawKind};
 use hal::{Command, Rig};
 use sim_hal::{
     DamperConfig, Excitation, IdealDamperConfig, QuarterCarConfig, QuarterCarRig, QuarterCarSimConfig, QuarterCarTruth,
@@ -52,9 +54,9 @@ enum Controller {
     /// A law fed the stroke through a 2nd-order high-pass at `cutoff` Hz, as the daemon's estimator
     /// removes the offset of x_r (0.2 Hz there) before the laws see it.
     LawHp(LawKind, f64),
-    // The fuzzy law of 6.2 (controllers::FuzzyLaw, written alongside) goes here: a variant that
-    // holds its config and, in `decide`, feeds it x_b'', x_b', x_w' and the stroke rate from
-    // `QuarterCarTruth` and returns its zeta as a fraction of C_max.
+    /// The fuzzy law of 6.2 (`LawKind::Fuzzy`, the default sets and rules) with its output universe
+    /// [0, C_max] of the run, fed x_b', x_w', the stroke rate and x_b''.
+    Fuzzy,
 }
 
 impl Controller {
@@ -67,6 +69,7 @@ impl Controller {
                 k => k.name().into(),
             },
             Controller::LawHp(k, fc) => format!("{} hp {fc} Hz", k.name()),
+            Controller::Fuzzy => "fuzzy".into(),
         }
     }
 }
@@ -90,6 +93,10 @@ impl Running {
             Controller::LawHp(k, fc) => {
                 Running::LawHp(Law::new(k).expect("law parameters"), Biquad::high_pass(fc).expect("cutoff"))
             }
+            Controller::Fuzzy => {
+                let cfg = FuzzyConfig { c_max_nspm: c_max, ..FuzzyConfig::default() };
+                Running::Law(Law::new(LawKind::Fuzzy(cfg)).expect("fuzzy parameters"))
+            }
         }
     }
 
@@ -98,7 +105,7 @@ impl Running {
             Running::Constant(f) => *f,
             Running::Law(law) => {
                 // The unsprung mass velocity stands where the 1-DOF law reads the base velocity.
-                let s = truth_states(t_ns, t.stroke, t.v_stroke, t.v_sprung, t.v_unsprung);
+                let s = truth_states(t_ns, t.stroke, t.v_stroke, t.v_sprung, t.v_unsprung).with_a_mass(t.a_sprung);
                 law.decide(&s).fraction
             }
             Running::LawHp(law, hp) => {
@@ -284,6 +291,7 @@ fn main() {
         Controller::Law(LawKind::RakhejaSankar { beta: 0.0 }),
         Controller::LawHp(LawKind::RakhejaSankar { beta: 0.0 }, 0.2),
         Controller::Law(LawKind::Lrd { delta_m: LRD_DELTA, beta: 0.0 }),
+        Controller::Fuzzy,
     ];
 
     // Fig. 104: every (law, C_max), plus C_max = 12 000 for the steady-state reading of Table 18.

@@ -492,5 +492,6 @@ fn map_label(m: &CurrentMapConfig) -> String {
     match m {
         CurrentMapConfig::Linear { i_max_a } => format!("{i_max_a} A"),
         CurrentMapConfig::Calibrated { .. } => "calibrated map".into(),
+        CurrentMapConfig::DamperMap { c_max_nspm, .. } => format!("damper map, C_max {c_max_nspm} N s/m"),
     }
 }

@@ -73,6 +73,7 @@ fn branch_to(b: Branch) -> i32 {
         Branch::High => rig::Branch::High,
         Branch::Low => rig::Branch::Low,
         Branch::VeryLow => rig::Branch::VeryLow,
+        Branch::Fuzzy => rig::Branch::Fuzzy,
     }) as i32
 }
 
@@ -83,6 +84,7 @@ fn branch_from(v: i32) -> Result<Branch, String> {
         rig::Branch::High => Branch::High,
         rig::Branch::Low => Branch::Low,
         rig::Branch::VeryLow => Branch::VeryLow,
+        rig::Branch::Fuzzy => Branch::Fuzzy,
     })
 }
 
@@ -139,6 +141,7 @@ pub fn state(r: &Record) -> rig::State {
             v_rel: s.v_rel,
             v_mass: s.v_mass,
             v_base: s.v_base,
+            a_mass: s.a_mass,
             sx: s.sx.into(),
             sv: s.sv.into(),
             s_vmass: s.s_vmass.into(),
@@ -181,6 +184,7 @@ pub fn record(m: &rig::State) -> Result<Record, String> {
             v_rel: s.v_rel,
             v_mass: s.v_mass,
             v_base: s.v_base,
+            a_mass: s.a_mass,
             sx: sign_from(s.sx, "sx")?,
             sv: sign_from(s.sv, "sv")?,
             s_vmass: sign_from(s.s_vmass, "s_vmass")?,
@@ -241,6 +245,8 @@ pub fn params(cycle: u64, t_ns: u64, law: &LawKind) -> rig::Params {
             p.delta_m = Some(delta_m);
             p.beta = Some(beta);
         }
+        // A struct of plain numbers and flags: serialising it cannot fail.
+        LawKind::Fuzzy(c) => p.fuzzy_json = serde_json::to_string(&c).ok(),
     }
     p
 }
@@ -255,6 +261,12 @@ pub fn law_from(p: &rig::Params) -> Result<LawKind, String> {
         "skyhook" => LawKind::Skyhook { beta: need(p.beta, "beta")? },
         "groundhook" => LawKind::Groundhook { beta: need(p.beta, "beta")? },
         "lrd" => LawKind::Lrd { delta_m: need(p.delta_m, "delta_m")?, beta: need(p.beta, "beta")? },
+        "fuzzy" => {
+            let json = p.fuzzy_json.as_deref().ok_or("law fuzzy without its fuzzy_json configuration")?;
+            LawKind::Fuzzy(
+                serde_json::from_str(json).map_err(|e| format!("law fuzzy: fuzzy_json does not parse: {e}"))?,
+            )
+        }
         other => return Err(format!("unknown law {other:?}")),
     })
 }
@@ -268,6 +280,7 @@ pub fn law_text(law: &LawKind) -> String {
         LawKind::Skyhook { beta } => format!("skyhook beta={beta}"),
         LawKind::Groundhook { beta } => format!("groundhook beta={beta}"),
         LawKind::Lrd { delta_m, beta } => format!("lrd delta_m={delta_m} beta={beta}"),
+        LawKind::Fuzzy(c) => format!("fuzzy c_min_nspm={} c_max_nspm={}", c.c_min_nspm, c.c_max_nspm),
     }
 }
 
@@ -392,9 +405,20 @@ mod tests {
             LawKind::Skyhook { beta: 0.2 },
             LawKind::Groundhook { beta: 0.3 },
             LawKind::Lrd { delta_m: 1e-3, beta: 0.05 },
+            // Numbers without a short decimal form must come back bit for bit.
+            LawKind::Fuzzy(controllers::FuzzyConfig {
+                c_max_nspm: 8000.0 / 3.0,
+                v_rel: controllers::fuzzy::InputSets { core: 0.1f64.sqrt(), support: std::f64::consts::PI },
+                ..Default::default()
+            }),
         ] {
             assert_eq!(law_from(&params(1, 2, &law)).unwrap(), law);
         }
+        let mut p = params(1, 2, &LawKind::from_name("fuzzy").unwrap());
+        p.fuzzy_json = None;
+        assert!(law_from(&p).unwrap_err().contains("fuzzy_json"));
+        p.fuzzy_json = Some("{\"c_max_nspm\": \"big\"}".into());
+        assert!(law_from(&p).unwrap_err().contains("does not parse"));
     }
 
     #[test]

@@ -15,7 +15,8 @@ use crate::safety::FailCause;
 
 const STATUSES: [SignalStatus; 4] =
     [SignalStatus::Fresh, SignalStatus::Stale, SignalStatus::OutOfRange, SignalStatus::Missing];
-const BRANCHES: [Branch; 5] = [Branch::Constant, Branch::Max, Branch::High, Branch::Low, Branch::VeryLow];
+const BRANCHES: [Branch; 6] =
+    [Branch::Constant, Branch::Max, Branch::High, Branch::Low, Branch::VeryLow, Branch::Fuzzy];
 const CAUSES: [Option<FailCause>; 7] = [
     None,
     Some(FailCause::BadSample),
@@ -70,14 +71,15 @@ pub fn record(k: u64) -> Record {
             v_rel: v,
             v_mass: v * 0.4,
             v_base: -v * 0.6,
+            a_mass: -v * 31.0,
             sx: sign(x),
             sv: sign(v),
             s_vmass: sign(v * 0.4),
             s_vbase: sign(-v),
             valid: !k.is_multiple_of(211),
         },
-        law_id: (k / 1000 % 6) as u8,
-        branch: BRANCHES[(k % 5) as usize],
+        law_id: (k / 1000 % 7) as u8,
+        branch: BRANCHES[(k % 6) as usize],
         fraction: (k % 11) as f64 / 10.0,
         requested_a: 0.04 * (k % 13) as f64,
         read_failed: k % 389 == 5,
@@ -247,6 +249,7 @@ pub fn sine_record(plan: &PlanSpec, k: u64) -> Record {
             v_rel,
             v_mass,
             v_base,
+            a_mass,
             sx: sign(x_rel),
             sv: sign(v_rel),
             s_vmass: sign(v_mass),

@@ -96,6 +96,25 @@ impl DamperConfig {
         }
     }
 
+    /// The steady force, N (positive opposing positive `v`), at constant relative velocity `v` (m/s) and
+    /// a current `i` (A, clamped to [0, `i_max`]) held long enough for every lag to settle: a damper
+    /// map's data set. `c_crit` = 2 m w_n (N s/m), what the ideal damper's zeta refers to. The MR
+    /// model's displacement-sign term is averaged over both signs (the map's velocity is its only
+    /// kinematic input). `None` for bouc-wen, whose force has no algebraic steady state: characterise
+    /// it by experiment.
+    pub fn steady_force(&self, v: f64, i: f64, c_crit: f64) -> Option<f64> {
+        let i = i.clamp(0.0, self.i_max());
+        match self {
+            DamperConfig::Ideal(c) => Some(c.zeta_max * (i / c.i_max) * c_crit * v),
+            DamperConfig::Mr(c) => {
+                let arg = c.v_gain * v;
+                let t = 0.5 * ((arg + c.x_sign_term).tanh() + (arg - c.x_sign_term).tanh());
+                Some((c.c0 + c.c1 * i) * v + (c.f0 + c.f1 * i) * t)
+            }
+            DamperConfig::BoucWen(_) => None,
+        }
+    }
+
     /// Set zeta_max of the ideal damper; an error for the MR models, whose damping is not a ratio.
     pub fn set_zeta_max(&mut self, zeta_max: f64) -> Result<(), SimError> {
         match self {

@@ -81,6 +81,37 @@ fn mr_force_matches_formula() {
     assert!(t.zeta.is_nan());
 }
 
+/// `steady_force` is the force the running model gives once its lags settled: the MR model's with
+/// the displacement-sign term averaged, the ideal damper's c v exactly; none for bouc-wen.
+#[test]
+fn steady_force_is_the_settled_model_force() {
+    let cfg = SimConfig { sensors: SensorsConfig::ideal(), ..SimConfig::default() };
+    let DamperConfig::Mr(m) = cfg.damper.clone() else { unreachable!() };
+    let mut rig = SimRig::new(&cfg).unwrap();
+    run(&mut rig, 3000, 0.3, |_| {});
+    let (t, i) = (rig.truth(), rig.effective_current());
+    assert!((i - 0.3).abs() < 1e-9, "settled at {i}");
+    let f =
+        |sgn: f64| (m.c0 + m.c1 * i) * t.v_rel + (m.f0 + m.f1 * i) * (m.v_gain * t.v_rel + m.x_sign_term * sgn).tanh();
+    let sgn = if t.x_rel > 0.0 { 1.0 } else { -1.0 };
+    assert!((t.force - f(sgn)).abs() < 1e-12);
+    let steady = cfg.damper.steady_force(t.v_rel, 0.3, 1.0).unwrap();
+    assert!((steady - 0.5 * (f(1.0) + f(-1.0))).abs() < 1e-6, "{steady}");
+    // Clamped to the driver's range; odd in velocity.
+    assert_eq!(cfg.damper.steady_force(0.1, 9.0, 1.0), cfg.damper.steady_force(0.1, cfg.damper.i_max(), 1.0));
+    assert_eq!(cfg.damper.steady_force(-0.1, 0.2, 1.0).unwrap(), -cfg.damper.steady_force(0.1, 0.2, 1.0).unwrap());
+
+    let bed = ideal_bed(0.8, Excitation::Sine { amplitude_m: 2e-3, freq_hz: 8.0 });
+    let mut rig = SimRig::new(&bed).unwrap();
+    run(&mut rig, 500, 0.1, |_| {});
+    let t = rig.truth();
+    let p = &bed.plant;
+    let c_crit = 2.0 * (p.stiffness_n_per_m * p.mass_kg).sqrt();
+    let steady = bed.damper.steady_force(t.v_rel, 0.1, c_crit).unwrap();
+    assert!((t.force - steady).abs() < 1e-9 * steady.abs().max(1.0), "{} vs {steady}", t.force);
+    assert_eq!(DamperConfig::BoucWen(BoucWenConfig::default()).steady_force(0.1, 0.2, 1.0), None);
+}
+
 /// Under a sine the Bouc-Wen force is bounded, dissipates energy and is hysteretic in the
 /// force-velocity plane (a viscous damper's F-v loop has no area).
 #[test]

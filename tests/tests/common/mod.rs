@@ -37,6 +37,7 @@ pub fn r_sweep(
         amplitude_m: 2e-3,
         settle_s,
         measure_s,
+        c_max_nspm: Vec::new(),
     }
 }
 
