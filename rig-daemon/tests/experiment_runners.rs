@@ -4,29 +4,13 @@
 //! included; another law replays into a new log; bad logs give clear errors.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
 use rig_daemon::log::{read_states, ReadLog, StepPhase};
 use rig_daemon::safety::FailCause;
 
-fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("rig-exp-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-fn rig(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_rig")).args(args).output().unwrap()
-}
-
-fn text(o: &Output) -> String {
-    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
-}
+mod common;
+use common::{rig, root, temp_dir, text};
 
 /// The shipped default config (MR bed, realistic sensors) logging into `dir/logs`, plus `extra` TOML.
 fn config(dir: &Path, extra: &str) -> PathBuf {

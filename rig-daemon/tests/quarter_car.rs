@@ -4,31 +4,14 @@
 //! command, and a passive `rig sweep` agrees with the car's closed-form response.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
 use hal::{Rig, SignalStatus};
 use rig_daemon::config::DaemonConfig;
 use rig_daemon::log::{read_states, StepPhase};
 use sim_hal::{Excitation, QuarterCarRig};
 
-fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("rig-qc-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-fn rig(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_rig")).args(args).output().unwrap()
-}
-
-fn text(o: &Output) -> String {
-    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
-}
+mod common;
+use common::{rig, root, temp_dir, text};
 
 /// The shipped quarter-car config, logging into `dir/logs`.
 fn config(dir: &Path) -> PathBuf {

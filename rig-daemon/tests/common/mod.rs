@@ -1,18 +1,34 @@
-//! Helpers of the control-socket tests: a `rig run` with the socket on, and clients.
+//! Helpers of the tests that drive the real `rig` binary: running it, temp dirs, and for the
+//! control-socket tests a `rig run` with the socket on, and clients. Each test binary uses a part.
 #![allow(dead_code)]
 
 use std::io::{BufRead, BufReader, Write};
 use std::os::unix::net::UnixStream;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-/// A fresh directory under the system temp dir.
+/// A fresh directory under the system temp dir (per test process: the name carries the pid).
 pub fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("rig-ctl-{name}-{}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!("rig-test-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     dir
+}
+
+/// The repository root.
+pub fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// `rig ARGS...`, waited for.
+pub fn rig(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_rig")).args(args).output().unwrap()
+}
+
+/// stdout then stderr of `o`, as text.
+pub fn text(o: &Output) -> String {
+    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
 }
 
 /// One request on a fresh connection; the reply.
