@@ -30,6 +30,8 @@ fn a_stale_socket_is_replaced_and_a_live_one_is_not_stolen() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("another daemon is listening on it"), "{err}");
+    // Refused before it opened anything: no log directory, no log file of the refused run.
+    assert!(!other.join("logs").exists(), "the refused daemon wrote {:?}", std::fs::read_dir(other.join("logs")).ok());
     assert_eq!(ask(&sock, r#"{"cmd":"status"}"#)["ok"], true, "the first daemon still has its socket");
 
     assert_eq!(ask(&sock, r#"{"cmd":"shutdown"}"#)["ok"], true);

@@ -81,6 +81,16 @@ struct Ctx {
     experiment: Mutex<String>,
 }
 
+/// An error when a daemon is listening on `path` (its socket is live): checked by `rig run` before it
+/// opens anything, so a second daemon on the same socket leaves no log file behind, and again when the
+/// socket is bound.
+pub fn refuse_live_socket(path: &Path) -> anyhow::Result<()> {
+    if path.exists() && UnixStream::connect(path).is_ok() {
+        bail!("control socket {}: another daemon is listening on it; stop it first", path.display());
+    }
+    Ok(())
+}
+
 impl Server {
     /// Bind the socket (replacing a stale one, refusing a live one), set its mode and group, and
     /// start serving. `law` is the law in force at start.
@@ -91,9 +101,7 @@ impl Server {
             std::fs::create_dir_all(dir).with_context(|| format!("control socket: creating {}", dir.display()))?;
         }
         if path.exists() {
-            if UnixStream::connect(&path).is_ok() {
-                bail!("control socket {}: another daemon is listening on it; stop it first", path.display());
-            }
+            refuse_live_socket(&path)?;
             std::fs::remove_file(&path)
                 .with_context(|| format!("control socket {}: removing the stale socket", path.display()))?;
         }

@@ -70,6 +70,9 @@ pub fn run(opts: &RunOptions) -> anyhow::Result<Outcome> {
         cfg.rt.duration_s = d;
     }
     let (mut backend, mut cycle) = cfg.build().map_err(|e| anyhow!("{}: {e}", opts.config.display()))?;
+    if cfg.control.enabled {
+        crate::control::server::refuse_live_socket(&cfg.control.socket)?;
+    }
     let plan = match &opts.experiment {
         Some(p) => Some(crate::experiment::load(p, &cfg.cycle.current_map)?),
         None => None,
