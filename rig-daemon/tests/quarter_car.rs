@@ -37,16 +37,17 @@ const ROADS: [(f64, f64); 2] = [(0.1, 1.0), (0.05, 2.5)];
 
 fn plan(dir: &Path) -> PathBuf {
     let p = dir.join("plan.toml");
-    let step = |name: &str, (a, f): (f64, f64), law: &str| {
+    let step = |name: &str, (a, f): (f64, f64), law: &str, secs: f64| {
         format!(
             "[[block]]\nkind = \"step\"\nname = \"{name}\"\nexcitation = {{ kind = \"sine\", amplitude_m = {a:?}, \
-             freq_hz = {f:?} }}\n{law}duration_s = 2.0\n"
+             freq_hz = {f:?} }}\n{law}duration_s = {secs:?}\n"
         )
     };
     let text = format!(
         "name = \"quarter-car\"\n{}{}",
-        step("skyhook", ROADS[0], "law = { law = \"skyhook\", beta = 0.0 }\n"),
-        step("passive", ROADS[1], "law = { law = \"passive\", fraction = 0.5 }\n")
+        // 6 s: the car's estimator settles for 4 s (config/quarter-car.toml), then skyhook runs.
+        step("skyhook", ROADS[0], "law = { law = \"skyhook\", beta = 0.0 }\n", 6.0),
+        step("passive", ROADS[1], "law = { law = \"passive\", fraction = 0.5 }\n", 2.0)
     );
     std::fs::write(&p, text).unwrap();
     p
@@ -59,14 +60,15 @@ fn lockstep_logs_the_axle_accelerometer_and_replay_reproduces_it() {
     let o = rig(&["sim", "--experiment", plan(&dir).to_str().unwrap(), "--config", cfg_path.to_str().unwrap()]);
     assert!(o.status.success(), "{}", text(&o));
     let log = read_states(the_log(&dir)).unwrap();
-    assert_eq!(log.records.len(), 8000, "4 s at 2 kHz");
+    assert_eq!(log.records.len(), 16_000, "8 s at 2 kHz");
     assert!(log.records.iter().all(|r| r.a_unsprung_status == SignalStatus::Fresh), "a_unsprung logged fresh");
     let starts: Vec<u64> = log.steps.iter().filter(|s| s.phase == StepPhase::Start).map(|s| s.cycle).collect();
-    assert_eq!(starts, vec![0, 4000]);
-    // The law ran (not only the fail-safe): skyhook switches between its two branches.
-    let on = log.records[..4000].iter().filter(|r| r.fail_safe.is_none() && r.current_a > 1.0).count();
-    let off = log.records[..4000].iter().filter(|r| r.fail_safe.is_none() && r.current_a == 0.0).count();
-    assert!(on > 500 && off > 500, "skyhook on {on}, off {off} cycles");
+    assert_eq!(starts, vec![0, 12_000]);
+    // The law ran (not only the fail-safe): skyhook switches between its two branches. Its 2 s after the
+    // 4 s settle at the fail-safe 0 A are the body mode's decay from that undamped start, so mostly on.
+    let on = log.records[..12_000].iter().filter(|r| r.fail_safe.is_none() && r.current_a > 1.0).count();
+    let off = log.records[..12_000].iter().filter(|r| r.fail_safe.is_none() && r.current_a == 0.0).count();
+    assert!(on > 500 && off > 100, "skyhook on {on}, off {off} cycles");
 
     // An independent car from the same config, driven with the logged commands and the plan's road
     // switches at the logged cycles, reads the same samples bit for bit.
@@ -101,7 +103,7 @@ fn lockstep_logs_the_axle_accelerometer_and_replay_reproduces_it() {
     assert!(text(&o).contains("every current command is bit-identical"), "{}", text(&o));
     let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     assert_eq!(v["identical_decisions"], v["cycles"]);
-    assert_eq!(v["cycles"].as_u64().unwrap(), 8000);
+    assert_eq!(v["cycles"].as_u64().unwrap(), 16_000);
 }
 
 #[test]
@@ -117,8 +119,10 @@ fn passive_sweep_matches_the_closed_form() {
         "passive",
         "--hz",
         "0.5,1,2.5,6,10",
+        // The estimator settles for 4 s at the fail-safe 0 A (undamped), then the body mode's
+        // transient decays at zeta w_b = 2 /s: 16 s leaves e^-24 of it.
         "--settle",
-        "6",
+        "16",
         "--measure",
         "4",
         "--quiet",
