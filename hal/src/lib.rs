@@ -13,7 +13,7 @@ mod error;
 mod sample;
 
 pub use error::HalError;
-pub use sample::{Command, Sample, Signal, SignalStatus};
+pub use sample::{Command, FrameInfo, Sample, Signal, SignalStatus};
 
 /// A test rig: something that can be sampled and commanded once per control cycle.
 ///

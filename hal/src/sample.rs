@@ -39,6 +39,17 @@ impl Signal {
     }
 }
 
+/// The sensor frame a sample came from, on backends that receive frames (SocketCAN): what a log
+/// needs to match each logged sample with the frame a node sent, and how long the node took.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct FrameInfo {
+    /// The frame's rolling counter, raw as received; `None` when the message has no counter.
+    pub counter: Option<i64>,
+    /// The frame's kernel receive time minus the send time of the last SYNC before it, ns; `None`
+    /// when no SYNC is sent (or none went out before the frame).
+    pub sync_latency_ns: Option<u64>,
+}
+
 /// Everything the rig measured at one sampling instant.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Sample {
@@ -56,10 +67,13 @@ pub struct Sample {
     /// (the damper's lower end). `Missing` on backends without one (the 1-DOF bed, where the
     /// damper's lower end is the base).
     pub a_unsprung: Signal,
+    /// The frame carrying x_rel, when one arrived since the previous read (`None` otherwise, and
+    /// always on backends without frames: the simulated bed, comedi).
+    pub frame: Option<FrameInfo>,
 }
 
 impl Default for Sample {
-    /// Time 0, every 1-DOF signal a fresh 0, `a_unsprung` missing (a default sample is a 1-DOF one).
+    /// Time 0, every 1-DOF signal a fresh 0, `a_unsprung` missing (a default sample is a 1-DOF one), no frame.
     fn default() -> Self {
         Sample {
             t_ns: 0,
@@ -68,6 +82,7 @@ impl Default for Sample {
             x_rel: Signal::default(),
             force: Signal::default(),
             a_unsprung: Signal::missing(),
+            frame: None,
         }
     }
 }

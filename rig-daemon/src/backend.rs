@@ -149,7 +149,8 @@ impl Backend {
         }
     }
 
-    /// The next start or end of an injected fault (sim fault schedule), for the log.
+    /// The next event of the backend itself, for the log: a start or end of an injected fault (sim
+    /// fault schedule), or the CAN interface opened again after it vanished.
     #[inline]
     pub fn take_fault_event(&mut self) -> Option<EventKind> {
         match self {
@@ -159,7 +160,8 @@ impl Backend {
                 signal: t.signal.name(),
                 start: t.start,
             }),
-            Backend::Comedi(_) | Backend::Can(_) => None,
+            Backend::Can(c) => c.take_reopened(),
+            Backend::Comedi(_) => None,
         }
     }
 

@@ -36,6 +36,16 @@ pub enum EventKind {
     /// The HAL returned an error (the first of an episode, a different one, or a repeat a second
     /// later: see `hal_events`).
     Hal(HalError),
+    /// The backend's device vanished and was opened again by name (a CAN interface deleted and
+    /// created again).
+    HalReopened {
+        /// Device or interface name.
+        device: &'static str,
+        /// Attempts it took (one every `hal::can::rig::REOPEN_INTERVAL_NS`).
+        attempts: u32,
+        /// How long it was gone, ms.
+        gone_ms: u64,
+    },
     /// A run of cycles with HAL errors ended (this cycle read and wrote without one).
     HalRecovered {
         /// Cycles with an error in the episode.
@@ -108,7 +118,9 @@ impl EventKind {
             EventKind::Started { realtime: true } | EventKind::LawChanged(_) | EventKind::Stopping { .. } => {
                 Level::Info
             }
-            EventKind::Started { realtime: false } | EventKind::HalRecovered { .. } => Level::Warning,
+            EventKind::Started { realtime: false } | EventKind::HalRecovered { .. } | EventKind::HalReopened { .. } => {
+                Level::Warning
+            }
             EventKind::Safety(SafetyEvent::Leave) => Level::Info,
             EventKind::Safety(SafetyEvent::Enter(FailCause::EstimatorSettling)) => Level::Info,
             EventKind::Safety(_) | EventKind::Overrun { .. } | EventKind::LogDrops { .. } => Level::Warning,

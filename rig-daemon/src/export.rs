@@ -103,7 +103,7 @@ pub const STATE_HEADER: &str = "t_s,t_ns,cycle,a_base_mps2,a_mass_mps2,x_rel_m,f
 a_base_status,a_mass_status,x_rel_status,force_status,\
 est_t_ns,est_x_rel_m,est_v_rel_mps,est_v_mass_mps,est_v_base_mps,est_sx,est_sv,est_s_vmass,est_s_vbase,est_valid,\
 law_id,law,branch,fraction,requested_a,current_a,fail_safe,read_failed,external_fault,write_failed,\
-a_unsprung_mps2,a_unsprung_status";
+a_unsprung_mps2,a_unsprung_status,frame_counter,sync_latency_ns";
 
 /// What to export.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -479,6 +479,15 @@ fn state_row(b: &mut String, origin: u64, r: &Record) {
     push_f64(b, r.a_unsprung);
     b.push(',');
     b.push_str(status_name(r.a_unsprung_status));
+    // Empty cells when absent (read as NaN / missing, as the timing table's gaps).
+    b.push(',');
+    if let Some(c) = r.frame_counter {
+        let _ = write!(b, "{c}");
+    }
+    b.push(',');
+    if let Some(l) = r.sync_latency_ns {
+        let _ = write!(b, "{l}");
+    }
 }
 
 fn timing_row(b: &mut String, origin: u64, t_ns: Option<u64>, t: &Timing) {

@@ -49,6 +49,12 @@ pub struct Record {
     /// True when writing this cycle's command failed: the amplifier may not hold `current_a`
     /// (the next cycle is forced to fail-safe, see `external_fault`).
     pub write_failed: bool,
+    /// The sensor frame's counter, raw as received (`None`: the backend has no counter, or no frame
+    /// arrived this cycle). With the node's log it matches each sample to the frame it came from.
+    pub frame_counter: Option<i64>,
+    /// The sensor frame's kernel receive time minus the send time of the SYNC before it, ns (`None`:
+    /// no SYNC is sent, or no answer came this cycle).
+    pub sync_latency_ns: Option<u64>,
 }
 
 impl Record {
@@ -63,8 +69,15 @@ impl Record {
     ) -> Record {
         // A failed read has no sample: zero values, every signal Missing (not the default Fresh).
         let missing = Signal::missing();
-        let none =
-            Sample { t_ns: 0, a_base: missing, a_mass: missing, x_rel: missing, force: missing, a_unsprung: missing };
+        let none = Sample {
+            t_ns: 0,
+            a_base: missing,
+            a_mass: missing,
+            x_rel: missing,
+            force: missing,
+            a_unsprung: missing,
+            frame: None,
+        };
         let s = sample.copied().unwrap_or(none);
         Record {
             cycle: k,
@@ -86,6 +99,8 @@ impl Record {
             read_failed: sample.is_none(),
             external_fault,
             write_failed: false,
+            frame_counter: s.frame.and_then(|f| f.counter),
+            sync_latency_ns: s.frame.and_then(|f| f.sync_latency_ns),
         }
     }
 }
@@ -115,5 +130,31 @@ impl Timing {
     /// Execution time end - woke, ns.
     pub fn exec_ns(&self) -> u64 {
         self.end_ns.saturating_sub(self.woke_ns)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use hal::FrameInfo;
+
+    /// The sensor frame's counter and SYNC latency reach the record, and come back for replay.
+    #[test]
+    fn the_frame_info_is_recorded_and_replayed() {
+        let out = CycleOutput::default();
+        let frame = Some(FrameInfo { counter: Some(200), sync_latency_ns: Some(1_234_567) });
+        let s = Sample { t_ns: 5, frame, ..Sample::default() };
+        let r = Record::new(7, Some(&s), 2, &out, None);
+        assert_eq!((r.frame_counter, r.sync_latency_ns), (Some(200), Some(1_234_567)));
+        assert_eq!(crate::replay::sample_of(&r).unwrap().frame, frame);
+        // No frame this cycle, no counter on the message, a failed read: absent.
+        let r = Record::new(8, Some(&Sample::default()), 2, &out, None);
+        assert_eq!((r.frame_counter, r.sync_latency_ns), (None, None));
+        assert_eq!(crate::replay::sample_of(&r).unwrap().frame, None);
+        let no_counter = Sample { frame: Some(FrameInfo { counter: None, sync_latency_ns: Some(9) }), ..s };
+        let r = Record::new(9, Some(&no_counter), 2, &out, None);
+        assert_eq!((r.frame_counter, r.sync_latency_ns), (None, Some(9)));
+        let r = Record::new(10, None, 2, &out, None);
+        assert_eq!((r.frame_counter, r.sync_latency_ns, r.read_failed), (None, None, true));
     }
 }

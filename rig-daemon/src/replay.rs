@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, bail, Context as _};
 use controllers::{Law, LawKind};
-use hal::{Sample, Signal};
+use hal::{FrameInfo, Sample, Signal};
 use serde::Serialize;
 
 use crate::config::DaemonConfig;
@@ -132,6 +132,8 @@ pub fn sample_of(r: &Record) -> Option<Sample> {
         x_rel: sig(r.x_rel, r.status[2]),
         force: sig(r.force, r.status[3]),
         a_unsprung: sig(r.a_unsprung, r.a_unsprung_status),
+        frame: (r.frame_counter.is_some() || r.sync_latency_ns.is_some())
+            .then_some(FrameInfo { counter: r.frame_counter, sync_latency_ns: r.sync_latency_ns }),
     })
 }
 

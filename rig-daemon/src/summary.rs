@@ -422,7 +422,8 @@ impl Summary {
             let _ = writeln!(
                 t,
                 "  can         {} frames; ignored: {} wrong DLC, {} of unknown ids ({} ids); {} counter gaps; \
-                 {} error frames ({} bus-off), {} refused transmits",
+                 {} error frames ({} bus-off), {} refused transmits; interface gone {} times, reopened {} ({} \
+                 attempts found nothing)",
                 c.frames,
                 c.bad_dlc,
                 c.unknown_frames,
@@ -430,7 +431,10 @@ impl Summary {
                 c.counter_gaps,
                 c.error_frames,
                 c.bus_off,
-                c.tx_refused
+                c.tx_refused,
+                c.vanished,
+                c.reopened,
+                c.reopen_failures
             );
         }
         let l = &self.log;

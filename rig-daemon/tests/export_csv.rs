@@ -190,6 +190,8 @@ fn record(row: &BTreeMap<String, String>) -> Record {
         read_failed: flag(row, "read_failed"),
         external_fault: cause(&row["external_fault"]),
         write_failed: flag(row, "write_failed"),
+        frame_counter: (!row["frame_counter"].is_empty()).then(|| num(row, "frame_counter")),
+        sync_latency_ns: (!row["sync_latency_ns"].is_empty()).then(|| num(row, "sync_latency_ns")),
     }
 }
 
@@ -202,7 +204,7 @@ fn same(a: &Record, b: &Record) -> bool {
 const STATE_COLUMNS: &str = "t_s,t_ns,cycle,a_base_mps2,a_mass_mps2,x_rel_m,force_n,a_base_status,a_mass_status,\
 x_rel_status,force_status,est_t_ns,est_x_rel_m,est_v_rel_mps,est_v_mass_mps,est_v_base_mps,est_sx,est_sv,\
 est_s_vmass,est_s_vbase,est_valid,law_id,law,branch,fraction,requested_a,current_a,fail_safe,read_failed,\
-external_fault,write_failed,a_unsprung_mps2,a_unsprung_status";
+external_fault,write_failed,a_unsprung_mps2,a_unsprung_status,frame_counter,sync_latency_ns";
 
 /// Every state row is the logged record, in order, with t_s counted from the first record.
 fn check_states(csv: &Path, logged: &[Record]) {

@@ -181,3 +181,42 @@ fn bad_dbc_files_and_mappings_are_named() {
     let (text, path) = with_dbc("current", &good, "[cycle.limits]\ni_max_a = 0.8\n");
     rejects("dbc-current", &text, &["cycle.limits.i_max_a", "0.8", "DamperCurrent", &path.display().to_string()]);
 }
+
+/// The shaker drive swings to +/- the excitation's amplitude; ShakerDrive (16 bits of 1 um) holds
+/// +/-32.768 mm. A larger amplitude, in the config or in an experiment step, is refused at start
+/// (naming the signal, its message, the DBC, the range and the fix); the largest that fits is not.
+#[test]
+fn shaker_drive_beyond_its_signal_is_refused() {
+    let base = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/qemu/can-guest.toml")).unwrap();
+    let dbc = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/can/rig-sensor-node.dbc");
+    let base = base.replace("dbc = \"config/can/rig-sensor-node.dbc\"", &format!("dbc = \"{dbc}\""));
+    let amplitude = |a: &str| {
+        let text = base.replace("amplitude_m = 0.002\n", &format!("amplitude_m = {a}\n"));
+        assert_ne!(text, base, "tests/qemu/can-guest.toml changed");
+        text
+    };
+    let err = rejects(
+        "shaker-too-far",
+        &amplitude("0.05"),
+        &["sim.excitation.amplitude_m = 0.05", "ShakerDrive", "Rig_Command", dbc, "[-0.032768, 0.032767] m", "widen"],
+    );
+    assert!(err.contains("lower the amplitude"), "{err}");
+    // The edge: 32.767 mm is the signal's largest positive value.
+    let ok = rig(&["check-config", write("shaker-edge", &amplitude("0.032767")).to_str().unwrap()]);
+    assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
+    rejects("shaker-just-over", &amplitude("0.0328"), &["sim.excitation.amplitude_m = 0.0328", "ShakerDrive"]);
+    // An experiment step's excitation goes through the same drive.
+    let plan = write(
+        "shaker-plan",
+        "name = \"far\"\n[[block]]\nkind = \"step\"\nname = \"big\"\nlaw = { law = \"passive\" }\nduration_s = 1.0\n\
+         excitation = { kind = \"sine\", amplitude_m = 0.04, freq_hz = 5.0 }\n",
+    );
+    let good = write("shaker-plan-cfg", &base);
+    let o = rig(&["check-config", good.to_str().unwrap(), "--experiment", plan.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "the plan's 40 mm step was accepted");
+    for w in ["excitation.amplitude_m = 0.04", "ShakerDrive", "[-0.032768, 0.032767] m"] {
+        assert!(err.contains(w), "{err:?} does not contain {w:?}");
+    }
+    println!("{err}");
+}

@@ -130,6 +130,13 @@ impl PreparedExcitation {
     }
 }
 
+fn check_drive(l: &DriveLimit, e: &Excitation) -> Result<(), SimError> {
+    if e.peak_m() > l.max_m {
+        return Err(SimError::param("excitation.amplitude_m", e.peak_m(), &l.why));
+    }
+    Ok(())
+}
+
 /// The simulated rig.
 #[derive(Debug, Clone)]
 pub struct SimRig {
@@ -151,6 +158,18 @@ pub struct SimRig {
     drive_gen: u64,
     /// The fault schedule.
     faults: Faults,
+    /// Largest |y| an excitation may ask for, when the rig drives a channel of limited range.
+    drive_limit: Option<DriveLimit>,
+}
+
+/// The range of the channel a generated excitation is sent through (a CAN signal for the shaker
+/// setpoint): [`SimRig::prepare_excitation`] refuses an excitation whose peak does not fit.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DriveLimit {
+    /// Largest |y| the channel carries, m.
+    pub max_m: f64,
+    /// What carries it and the fix, for the error ("the shaker drive signal X carries only ...").
+    pub why: String,
 }
 
 impl SimRig {
@@ -187,7 +206,15 @@ impl SimRig {
             exc_t0_ns: 0,
             drive_gen: 0,
             faults: Faults::new(&faults::schedule(&cfg.faults, cfg.random_faults.as_ref()), cfg.period_ns),
+            drive_limit: None,
         })
+    }
+
+    /// Refuse, from now on, to prepare excitations whose peak exceeds `limit` (and check the running one).
+    pub fn with_drive_limit(mut self, limit: DriveLimit) -> Result<SimRig, SimError> {
+        check_drive(&limit, &self.cfg.excitation)?;
+        self.drive_limit = Some(limit);
+        Ok(self)
     }
 
     /// The exact state at the current time (the time of the last or next sample).
@@ -227,6 +254,9 @@ impl SimRig {
     /// Build everything [`SimRig::swap_excitation`] needs for `e` ahead of time (this allocates; the
     /// swap does not), so a real-time runner can switch excitations at a cycle boundary.
     pub fn prepare_excitation(&self, e: Excitation) -> Result<PreparedExcitation, SimError> {
+        if let Some(l) = &self.drive_limit {
+            check_drive(l, &e)?;
+        }
         PreparedExcitation::new(e, self.cfg.period_ns, self.cfg.physics_step_ns)
     }
 
@@ -293,7 +323,7 @@ impl Rig for SimRig {
             return Err(HalError::Injected("read error (sim fault schedule)"));
         }
         let [a_base, a_mass, x_rel, force] = sig;
-        Ok(Sample { t_ns: self.time_ns, a_base, a_mass, x_rel, force, a_unsprung: Signal::missing() })
+        Ok(Sample { t_ns: self.time_ns, a_base, a_mass, x_rel, force, a_unsprung: Signal::missing(), frame: None })
     }
 
     /// Hold `cmd.current` for one period and advance the plant by exactly `period_ns`.

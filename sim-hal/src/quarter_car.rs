@@ -309,7 +309,7 @@ impl Rig for QuarterCarRig {
         let phys = Physical { a_base: a_unsprung, a_mass: a_sprung, x_rel: c.r, force: self.force };
         let [a_unsprung, a_mass, x_rel, force] = self.sensors.read(phys);
         let a_base = self.sensors.read_extra_accel(self.road.a);
-        Ok(Sample { t_ns: self.time_ns, a_base, a_mass, x_rel, force, a_unsprung })
+        Ok(Sample { t_ns: self.time_ns, a_base, a_mass, x_rel, force, a_unsprung, frame: None })
     }
 
     /// Hold `cmd.current` for one period and advance the car by exactly `period_ns`.

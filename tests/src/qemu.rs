@@ -11,9 +11,11 @@
 //! out.assert_passed();
 //! ```
 //!
-//! - The kernel package (`apt-cache depends linux-image-amd64`) is downloaded once with `apt-get
-//!   download` and unpacked into the cache (`$RIG_QEMU_CACHE`, else `~/.cache/rig-qemu`): vmlinux
-//!   (taken out of vmlinuz, so the guest skips the decompressor) and the modules tree.
+//! - The kernel package is pinned by name, version and SHA-256 ([`KERNEL`], docs/testing.md): it is
+//!   downloaded once (`apt-get download PKG=VERSION`, or from snapshot.debian.org when the mirror no
+//!   longer has that version), checked against the pinned SHA-256 and unpacked into the cache
+//!   (`$RIG_QEMU_CACHE`, else `~/.cache/rig-qemu`): vmlinux (taken out of vmlinuz, so the guest skips
+//!   the decompressor) and the modules tree.
 //! - [`QemuGuest::modules`] names modules by file name without `.ko`; their `depends=` (modinfo) are
 //!   loaded first, each module once, with busybox insmod.
 //! - [`QemuGuest::binary`] copies a host binary into `/bin` with the shared libraries `ldd` names (at
@@ -29,6 +31,40 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
+
+/// A Debian kernel package pinned exactly (see [`KERNEL`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct KernelPin {
+    /// Binary package name (the ABI is in it: `linux-image-6.1.0-48-amd64`).
+    pub package: &'static str,
+    /// Its exact Debian version.
+    pub version: &'static str,
+    /// SHA-256 of the .deb (`apt-cache show PKG=VERSION` lists it), hex.
+    pub sha256: &'static str,
+    /// SHA-1 of the same .deb, hex: the key snapshot.debian.org serves the file under (`/file/<sha1>`).
+    pub sha1: &'static str,
+}
+
+impl KernelPin {
+    /// The .deb's file name as Debian's pool has it.
+    pub fn deb_name(&self) -> String {
+        format!("{}_{}_amd64.deb", self.package, self.version.replace(':', "%3a"))
+    }
+
+    /// Where snapshot.debian.org keeps this exact file (every version ever published stays there).
+    pub fn snapshot_url(&self) -> String {
+        format!("https://snapshot.debian.org/file/{}", self.sha1)
+    }
+}
+
+/// The kernel the guests boot: the one constant to bump (docs/testing.md says how). Debian bookworm's
+/// security-updated kernel of December 2026; `apt-cache policy linux-image-amd64` names the current one.
+pub const KERNEL: KernelPin = KernelPin {
+    package: "linux-image-6.1.0-48-amd64",
+    version: "6.1.172-1",
+    sha256: "22007ac243a5de6d53cbc5b43040b1389fa10860c4952a43d2786e09798cf1f8",
+    sha1: "6002e3bfb4c99b02901f7f3180b082262a163137",
+};
 
 /// The line the guest prints with the script's verdict.
 pub const RESULT_PREFIX: &str = "RIG-QEMU-RESULT:";
@@ -299,8 +335,8 @@ impl Kernel {
 
     /// The cached kernel, downloaded and unpacked the first time.
     fn get() -> Result<Kernel, Unavailable> {
-        let pkg = kernel_package()?;
-        let dir = Self::cache_dir().join(&pkg);
+        let pin = KERNEL;
+        let dir = Self::cache_dir().join(format!("{}_{}", pin.package, pin.version));
         let k = Kernel { vmlinux: dir.join("vmlinux"), modules: dir.join("modules") };
         if k.vmlinux.is_file() && k.modules.is_dir() {
             return Ok(k);
@@ -314,15 +350,23 @@ impl Kernel {
             return Ok(k);
         }
         let work = tempdir("rig-qemu-kernel");
-        let dl = Command::new("apt-get").args(["download", "-qq", &pkg]).current_dir(&work).output();
-        let deb = std::fs::read_dir(&work).ok().and_then(|mut r| {
-            r.find_map(|e| e.ok().map(|e| e.path()).filter(|p| p.extension().is_some_and(|x| x == "deb")))
-        });
-        let Some(deb) = deb else {
-            let why =
-                dl.map(|o| String::from_utf8_lossy(&o.stderr).trim().to_string()).unwrap_or_else(|e| e.to_string());
-            let _ = std::fs::remove_dir_all(&work);
-            return Err(Unavailable(format!("`apt-get download {pkg}` failed (no network or apt?): {why}")));
+        // A .deb placed in the cache by hand (an offline machine) is used first.
+        let offline = Self::cache_dir().join(pin.deb_name());
+        let deb = fetch_pinned(
+            &pin,
+            &work,
+            &[
+                ("a .deb placed in the cache", &|w: &Path| copy_if_there(&offline, w)),
+                ("apt-get download", &|w: &Path| apt_download(&pin, w)),
+                ("snapshot.debian.org", &|w: &Path| http_download(&pin.snapshot_url(), &w.join(pin.deb_name()))),
+            ],
+        );
+        let deb = match deb {
+            Ok(d) => d,
+            Err(e) => {
+                let _ = std::fs::remove_dir_all(&work);
+                return Err(e);
+            }
         };
         let root = work.join("root");
         run(Command::new("dpkg-deb").arg("-x").arg(&deb).arg(&root), "dpkg-deb -x");
@@ -427,19 +471,95 @@ fn extract_vmlinux(vmlinuz: &Path, out: &Path) -> bool {
     std::fs::read(out).is_ok_and(|b| b.starts_with(b"\x7fELF"))
 }
 
-/// `apt-cache depends linux-image-amd64` names the current kernel package.
-fn kernel_package() -> Result<String, Unavailable> {
-    let out = Command::new("apt-cache")
-        .args(["depends", "linux-image-amd64"])
-        .output()
-        .map_err(|e| Unavailable(format!("apt-cache not found ({e}): the harness needs a Debian host")))?;
+/// A way to get the pinned .deb into a directory: its path there, or why not.
+type Fetch<'a> = &'a dyn Fn(&Path) -> Result<PathBuf, String>;
+
+/// Try each source in turn for `pin`'s .deb (into `work`); the first file whose SHA-256 is the pinned
+/// one wins. A file with another checksum is reported (a corrupt or substituted download) and the
+/// next source tried. `Unavailable` names every source's failure and the fixes when none gave it.
+fn fetch_pinned(pin: &KernelPin, work: &Path, sources: &[(&str, Fetch)]) -> Result<PathBuf, Unavailable> {
+    let mut tried = Vec::new();
+    for (name, fetch) in sources {
+        match fetch(work).and_then(|p| {
+            let got = sha256_of(&p)?;
+            if got == pin.sha256 {
+                Ok(p)
+            } else {
+                let _ = std::fs::remove_file(&p);
+                Err(format!("{} has SHA-256 {got}, not the pinned {}", p.display(), pin.sha256))
+            }
+        }) {
+            Ok(p) => return Ok(p),
+            Err(e) => tried.push(format!("{name}: {e}")),
+        }
+    }
+    Err(Unavailable(format!(
+        "the pinned kernel package {}={} cannot be had ({}); with network access it comes from the Debian mirror \
+         or snapshot.debian.org; offline, place {} in {}; to move to a newer kernel bump KERNEL in \
+         tests/src/qemu.rs (docs/testing.md)",
+        pin.package,
+        pin.version,
+        tried.join("; "),
+        pin.deb_name(),
+        Kernel::cache_dir().display()
+    )))
+}
+
+fn copy_if_there(file: &Path, work: &Path) -> Result<PathBuf, String> {
+    if !file.is_file() {
+        return Err(format!("no {}", file.display()));
+    }
+    let to = work.join(file.file_name().unwrap_or_default());
+    std::fs::copy(file, &to).map_err(|e| format!("copying {}: {e}", file.display()))?;
+    Ok(to)
+}
+
+/// `apt-get download PKG=VERSION` into `work` (fails once the mirror dropped that version).
+fn apt_download(pin: &KernelPin, work: &Path) -> Result<PathBuf, String> {
+    let spec = format!("{}={}", pin.package, pin.version);
+    let out =
+        Command::new("apt-get").args(["download", "-qq", &spec]).current_dir(work).output().map_err(|e| {
+            format!("apt-get not found ({e}): the harness needs a Debian host or the .deb in the cache")
+        })?;
+    let deb = work.join(pin.deb_name());
+    if deb.is_file() {
+        Ok(deb)
+    } else {
+        let why = String::from_utf8_lossy(&out.stderr).trim().to_string();
+        Err(format!(
+            "`apt-get download {spec}` failed: {why} (no network, no apt-get update, or no longer on the mirror)"
+        ))
+    }
+}
+
+/// `url` into `to` with curl (or wget).
+fn http_download(url: &str, to: &Path) -> Result<PathBuf, String> {
+    let curl = Command::new("curl").args(["-fsSL", "--retry", "2", "-m", "600", "-o"]).arg(to).arg(url).output();
+    let out = match curl {
+        Ok(o) => o,
+        Err(_) => Command::new("wget")
+            .args(["-q", "-T", "600", "-O"])
+            .arg(to)
+            .arg(url)
+            .output()
+            .map_err(|e| format!("neither curl nor wget to fetch {url}: {e}"))?,
+    };
+    if out.status.success() && to.is_file() {
+        Ok(to.to_path_buf())
+    } else {
+        let _ = std::fs::remove_file(to);
+        Err(format!("fetching {url} failed: {}", String::from_utf8_lossy(&out.stderr).trim()))
+    }
+}
+
+/// The SHA-256 of `file`, hex (coreutils' sha256sum).
+fn sha256_of(file: &Path) -> Result<String, String> {
+    let out = Command::new("sha256sum").arg(file).output().map_err(|e| format!("sha256sum not found: {e}"))?;
     let text = String::from_utf8_lossy(&out.stdout);
-    text.lines()
-        .filter_map(|l| l.trim().strip_prefix("Depends:"))
-        .map(str::trim)
-        .find(|p| p.starts_with("linux-image-"))
-        .map(str::to_string)
-        .ok_or_else(|| Unavailable("apt-cache does not know linux-image-amd64 (run apt-get update)".into()))
+    match text.split_whitespace().next() {
+        Some(h) if out.status.success() && h.len() == 64 => Ok(h.to_string()),
+        _ => Err(format!("sha256sum {} failed: {}", file.display(), String::from_utf8_lossy(&out.stderr).trim())),
+    }
 }
 
 /// qemu-system-x86_64, busybox and cpio; installed with apt-get when root and missing.
@@ -575,4 +695,52 @@ pub fn base64_decode(text: &str) -> Vec<u8> {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_kernel_pin_is_exact() {
+        assert!(KERNEL.package.starts_with("linux-image-") && KERNEL.package.ends_with("-amd64"));
+        assert!(KERNEL.version.chars().next().is_some_and(|c| c.is_ascii_digit()), "{}", KERNEL.version);
+        for (h, n) in [(KERNEL.sha256, 64), (KERNEL.sha1, 40)] {
+            assert!(h.len() == n && h.bytes().all(|b| b.is_ascii_hexdigit() && !b.is_ascii_uppercase()), "{h}");
+        }
+        assert_eq!(KERNEL.deb_name(), format!("{}_{}_amd64.deb", KERNEL.package, KERNEL.version));
+        assert_eq!(KERNEL.snapshot_url(), format!("https://snapshot.debian.org/file/{}", KERNEL.sha1));
+    }
+
+    /// The sources in order, a wrong checksum refused, the fallback taken, and a clear error at the end.
+    #[test]
+    fn the_pinned_file_comes_from_the_first_source_with_the_right_checksum() {
+        let work = tempdir("rig-qemu-pin-test");
+        let good = b"the pinned package";
+        let pin = KernelPin {
+            package: "linux-image-0.0.0-1-amd64",
+            version: "0.0.0-1",
+            // `printf 'the pinned package' | sha256sum`
+            sha256: "c46dac78e805e7b68c362f6542c5f65d854f6d824b118d33d7a07937436a40aa",
+            sha1: "0000000000000000000000000000000000000000",
+        };
+        let write = |bytes: &'static [u8]| {
+            move |w: &Path| -> Result<PathBuf, String> {
+                let p = w.join(pin.deb_name());
+                std::fs::write(&p, bytes).map_err(|e| e.to_string())?;
+                Ok(p)
+            }
+        };
+        let mirror_gone = |_: &Path| -> Result<PathBuf, String> { Err("no longer on the mirror".into()) };
+        let (corrupt, right) = (write(b"a substituted package"), write(good));
+        let got = fetch_pinned(&pin, &work, &[("mirror", &mirror_gone), ("bad", &corrupt), ("snapshot", &right)]);
+        assert_eq!(std::fs::read(got.expect("the third source has it")).unwrap(), good);
+        let err = fetch_pinned(&pin, &work, &[("mirror", &mirror_gone), ("bad", &corrupt)]).unwrap_err().0;
+        for part in
+            ["linux-image-0.0.0-1-amd64=0.0.0-1", "mirror: no longer on the mirror", "not the pinned", "bump KERNEL"]
+        {
+            assert!(err.contains(part), "`{part}` not in: {err}");
+        }
+        let _ = std::fs::remove_dir_all(&work);
+    }
 }

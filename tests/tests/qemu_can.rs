@@ -2,14 +2,17 @@
 //! kernel CAN stack of a QEMU guest (Debian's kernel: can-dev, vcan, can, can-raw). The loop runs at
 //! 50 Hz (a config value: TCG timing means nothing) for 8 s of a 5 Hz sine excitation. The checks are on
 //! function, exactly:
-//! - every fresh sample the daemon logged is, bit for bit, the DBC decoding of a frame the node sent
-//!   (frames in order, at most as new as the SYNC that cycle answered), and within half a resolution
-//!   step of the value the node encoded;
+//! - every fresh sample the daemon logged is, bit for bit, the DBC decoding of the frame the node sent
+//!   with the counter the daemon logged for it (frames in order, at most as new as the SYNC that cycle
+//!   answered), and within half a resolution step of the value the node encoded;
+//! - every fresh cycle has its SYNC-to-answer latency logged: above 0, below the period, and (median)
+//!   within 2 ms of the latency the node measured for the same answer;
 //! - every command the daemon logged arrived at the node, raw value equal to its DBC encoding, one
 //!   command frame before each SYNC;
-//! - the SYNC-to-answer latency the node measured is printed;
-//! - a stale core signal happens only after an overrun of the daemon, or when the daemon read sooner
-//!   after its SYNC than the node took to answer it.
+//! - both latency distributions are printed;
+//! - a stale core signal happens only after an overrun of the daemon, when the daemon read sooner
+//!   after its SYNC than the node took to answer it, or when it woke so late that the answer was
+//!   older than the staleness limit.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -21,6 +24,10 @@ use rig_tests::qemu::{base64_decode, rig_binary, QemuGuest};
 
 /// The daemon config in the guest (shared with qemu_can_faults.rs).
 const BASE: &str = include_str!("../qemu/can-guest.toml");
+/// The control period here (50 Hz).
+const PERIOD_NS: u64 = 20_000_000;
+/// The staleness limit here.
+const STALE_NS: u64 = 30_000_000;
 
 /// The shared guest config at 50 Hz for 8 s: at 100 Hz the emulated node's answer now and then came
 /// after the daemon's next read (each a stale sample and 0.75 s of re-settling), so that in a slow
@@ -152,29 +159,55 @@ fn daemon_and_sim_node_close_the_loop_over_vcan() {
         assert_eq!((r.seq, r.counter), (k as u64, k as u64 % 256), "answers in order with a rolling counter");
     }
 
-    // Sensor values: each fresh sample is the decoding of one frame, in order, no newer than its SYNC.
+    // Sensor values, matched by the frame counter the daemon logged: each fresh sample is, bit for bit,
+    // the DBC decoding of the node's answer with that counter (the first one after the answer matched
+    // before: counters wrap at 256), never newer than the SYNC that cycle answered, and within half a
+    // resolution step of the value the node encoded. Its SYNC-to-answer latency is logged and sane.
     let mut next = 0usize;
     let (mut fresh, mut behind) = (0usize, 0usize);
+    let mut latency = Vec::new();
+    let mut diff = Vec::new();
+    let timing: HashMap<u64, _> = log.timings.iter().map(|t| (t.cycle, *t)).collect();
     for (i, r) in recs.iter().enumerate() {
         if !r.status[..3].iter().all(|s| *s == SignalStatus::Fresh) {
             continue;
         }
-        let logged = [r.a_base, r.a_mass, r.x_rel];
-        let found = (next..=i.min(node.len() - 1))
-            .rev()
-            .find(|&j| (0..3).all(|s| sig[s].raw_to_si(node[j].raw[s]).to_bits() == logged[s].to_bits()));
-        let j = found.unwrap_or_else(|| {
-            panic!("cycle {i} (record {}): logged {logged:?} is no frame the node sent since answer {next}", r.cycle)
+        let c = r.frame_counter.unwrap_or_else(|| panic!("cycle {i}: fresh sample without a frame counter: {r:?}"));
+        let j = (next..=i.min(node.len() - 1)).find(|&j| node[j].counter as i64 == c).unwrap_or_else(|| {
+            panic!("cycle {i} (record {}): counter {c} is no answer the node sent since answer {next}", r.cycle)
         });
+        let logged = [r.a_base, r.a_mass, r.x_rel];
         for s in 0..3 {
+            let want = sig[s].raw_to_si(node[j].raw[s]);
+            assert_eq!(
+                logged[s].to_bits(),
+                want.to_bits(),
+                "cycle {i}, signal {s}: answer {j} (counter {c}) sent {want}"
+            );
             let err = (logged[s] - node[j].si[s]).abs();
             assert!(err <= sig[s].resolution_si() / 2.0 * (1.0 + 1e-9), "signal {s} of answer {j}: error {err}");
         }
+        let l = r.sync_latency_ns.unwrap_or_else(|| panic!("cycle {i}: fresh sample, SYNC on, no latency logged"));
+        // From the last SYNC before the answer: less than a period, unless deadlines were skipped.
+        let skipped = i > 0 && timing[&r.cycle].cycle > timing[&recs[i - 1].cycle].cycle + 1;
+        assert!(l > 0 && (l < PERIOD_NS || skipped), "cycle {i}: SYNC-to-answer latency {l} ns");
+        latency.push(l);
+        diff.push(l as i64 - node[j].latency_ns as i64);
         fresh += 1;
         behind += usize::from(j < i);
         next = j + 1;
     }
     assert!(fresh * 10 >= recs.len() * 9, "only {fresh} of {} cycles had fresh samples", recs.len());
+    // The daemon's latency (its SYNC's send time to the answer's kernel receive time) and the node's
+    // (the SYNC's kernel receive time to the answer sent) differ by a system call or two on vcan: a
+    // different SYNC, or another clock, would show as a period or more.
+    let median = |v: &mut Vec<i64>| {
+        v.sort_unstable();
+        v[v.len() / 2]
+    };
+    let mid_diff = median(&mut diff);
+    assert!(mid_diff.abs() < 2_000_000, "median daemon - node latency {mid_diff} ns");
+    latency.sort_unstable();
 
     // Commands: the one written in cycle i arrived before SYNC i + 1, as its DBC encoding.
     let cur = &layout.tx.current;
@@ -190,10 +223,10 @@ fn daemon_and_sim_node_close_the_loop_over_vcan() {
     assert!(driving * 4 >= recs.len(), "out of fail-safe in only {driving} of {} cycles", recs.len());
     assert!(active * 4 >= driving, "the law commanded current in only {active} of {driving} cycles");
 
-    // Stale signals: only after an overrun, or read sooner after the SYNC than the node answered.
-    let timing: HashMap<u64, _> = log.timings.iter().map(|t| (t.cycle, *t)).collect();
+    // Stale signals: only after an overrun, read sooner after the SYNC than the node answered, or
+    // woken so late (TCG wake latency) that the answer was older than the limit when read.
     let first_fresh = recs.iter().position(|r| r.status[0] == SignalStatus::Fresh).unwrap_or(0);
-    let (mut after_overrun, mut node_slower) = (0, 0);
+    let (mut after_overrun, mut node_slower, mut aged) = (0, 0, 0);
     for i in first_fresh.max(1)..recs.len() {
         if recs[i].status[..3].iter().all(|s| *s == SignalStatus::Fresh) {
             continue;
@@ -203,6 +236,9 @@ fn daemon_and_sim_node_close_the_loop_over_vcan() {
             after_overrun += 1;
         } else if cur_t.woke_ns.saturating_sub(prev.end_ns) < node.get(i).map_or(u64::MAX, |a| a.latency_ns) {
             node_slower += 1;
+        } else if cur_t.woke_ns.saturating_sub(recs[i].t_ns) > STALE_NS {
+            // t_ns is the newest x_rel frame's receive time; the read came after the wake.
+            aged += 1;
         } else {
             panic!(
                 "cycle {} is stale ({:?}) without an overrun: read {} us after its SYNC, the node answered in {} us",
@@ -216,15 +252,23 @@ fn daemon_and_sim_node_close_the_loop_over_vcan() {
     let lat: Vec<u64> = node.iter().map(|a| a.latency_ns).collect();
     let mut sorted = lat.clone();
     sorted.sort_unstable();
+    let pct = |v: &[u64], p: usize| v[(v.len() - 1) * p / 100] / 1000;
     println!(
         "CAN closed loop: {} cycles, {fresh} fresh ({behind} one or more answers behind), {} node answers; stale: {after_overrun} \
-         after an overrun, {node_slower} read before the node answered; SYNC-to-answer latency in the node: min {} us, \
-         median {} us, max {} us; {active} cycles with current; guest run {:.1} s",
+         after an overrun, {node_slower} read before the node answered, {aged} read when the answer was older than the \
+         limit; SYNC-to-answer latency in the node: min {} us, \
+         median {} us, max {} us; logged by the daemon (fresh cycles): min {} us, median {} us, p90 {} us, max {} us, \
+         median daemon - node {} us; {active} cycles with current; guest run {:.1} s",
         recs.len(),
         node.len(),
-        sorted[0] / 1000,
-        sorted[sorted.len() / 2] / 1000,
-        sorted[sorted.len() - 1] / 1000,
+        pct(&sorted, 0),
+        pct(&sorted, 50),
+        pct(&sorted, 100),
+        pct(&latency, 0),
+        pct(&latency, 50),
+        pct(&latency, 90),
+        pct(&latency, 100),
+        mid_diff / 1000,
         out.elapsed.as_secs_f64()
     );
 }

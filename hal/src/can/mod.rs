@@ -5,7 +5,9 @@
 //! - [`layout`]: the DBC (parsed by `can-dbc`) compiled against the mapping, with the config errors.
 //! - [`stale`], [`receiver`]: frames in, a [`crate::Sample`] out, with staleness and counters (no socket).
 //! - [`rig`]: [`CanRig`], the socket side (SYNC, draining, timestamps, error frames, the command frame).
+//! - [`busload`]: frame lengths on the wire and the bus load of a cycle.
 
+pub mod busload;
 pub mod codec;
 pub mod config;
 pub mod layout;

@@ -3,7 +3,7 @@
 
 use super::layout::CanLayout;
 use super::stale::{signal_status, MessageState};
-use crate::{Sample, Signal, SignalStatus};
+use crate::{FrameInfo, Sample, Signal, SignalStatus};
 
 /// Latency statistics, ns (fixed size: updated on the RT thread).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -47,6 +47,10 @@ pub struct Receiver {
     states: Vec<MessageState>,
     /// When the last SYNC went out, ns (CLOCK_REALTIME); the first mapped frame after it gives a latency.
     sync_tx_ns: Option<u64>,
+    /// Send times of the last two SYNCs, newest first, ns (CLOCK_REALTIME): a read drains frames that
+    /// may have come before the newest SYNC, so each frame's latency is taken from the last SYNC
+    /// sent before its receive time.
+    syncs: [Option<u64>; 2],
     latency: LatencyStats,
     /// (id with bit 31 set for extended ids, frames) of frames no mapped message has.
     unknown: [(u32, u64); UNKNOWN_IDS],
@@ -63,6 +67,7 @@ impl Receiver {
             layout,
             states,
             sync_tx_ns: None,
+            syncs: [None; 2],
             latency: LatencyStats::default(),
             unknown: [(0, 0); UNKNOWN_IDS],
             unknown_len: 0,
@@ -98,6 +103,12 @@ impl Receiver {
     /// A SYNC went out at `t_ns` (CLOCK_REALTIME).
     pub fn sync_sent(&mut self, t_ns: u64) {
         self.sync_tx_ns = Some(t_ns);
+        self.syncs = [Some(t_ns), self.syncs[0]];
+    }
+
+    /// `rx_ns` minus the last SYNC sent at or before it, ns.
+    fn latency_of(&self, rx_ns: u64) -> Option<u64> {
+        self.syncs.iter().flatten().find(|&&t| t <= rx_ns).map(|&t| rx_ns - t)
     }
 
     /// Take in one data frame received at `rx_ns` (CLOCK_REALTIME). Frames of unmapped ids are counted;
@@ -108,6 +119,7 @@ impl Receiver {
             self.count_unknown(id, extended);
             return;
         };
+        let latency = self.latency_of(rx_ns);
         let m = &self.layout.rx[i];
         let st = &mut self.states[i];
         if data.len() != m.dlc as usize {
@@ -120,6 +132,7 @@ impl Receiver {
         let counter = m.counter.as_ref().map(|c| c.codec.raw(&buf));
         let bits = m.counter.as_ref().map_or(0, |c| c.codec.size());
         st.accept(buf, rx_ns, counter, bits);
+        st.sync_latency_ns = latency;
         if let Some(t) = self.sync_tx_ns.take() {
             self.latency.record(rx_ns.saturating_sub(t));
         }
@@ -138,10 +151,12 @@ impl Receiver {
 
     /// The sample as of `now_ns` (CLOCK_REALTIME); `mono_minus_real_ns` converts receive times to the
     /// monotonic clock of [`Sample::t_ns`], which is the receive time of the newest frame carrying
-    /// x_rel (`now` on the monotonic clock if none came). Marks every message as read.
+    /// x_rel (`now` on the monotonic clock if none came); its [`Sample::frame`] is that frame's counter
+    /// and SYNC latency when it arrived since the previous call. Marks every message as read.
     pub fn sample(&mut self, now_ns: u64, mono_minus_real_ns: i64) -> Sample {
         let mut sig = [Signal::missing(); 4];
         let mut t_real = None;
+        let mut frame = None;
         for (i, slot) in self.layout.slots.iter().enumerate() {
             let Some((mi, ti, limit)) = *slot else { continue };
             let st = &self.states[mi];
@@ -157,6 +172,9 @@ impl Receiver {
             sig[i] = Signal { value, status };
             if i == 2 {
                 t_real = st.rx_ns;
+                frame = st
+                    .arrived_since_read()
+                    .then_some(FrameInfo { counter: st.counter, sync_latency_ns: st.sync_latency_ns });
             }
         }
         for st in &mut self.states {
@@ -170,6 +188,7 @@ impl Receiver {
             x_rel: sig[2],
             force: sig[3],
             a_unsprung: Signal::missing(),
+            frame,
         }
     }
 }
@@ -212,6 +231,50 @@ mod tests {
         assert_eq!(s.t_ns, 6_250, "x_rel's receive time on the monotonic clock");
         assert_eq!(r.latency().count, 1);
         assert_eq!(r.latency().max_ns, 250);
+    }
+
+    #[test]
+    fn each_sample_carries_its_frames_counter_and_sync_latency() {
+        let mut r = receiver();
+        // Before any frame, and a frame before any SYNC: a counter, no latency.
+        assert_eq!(r.sample(0, 0).frame, None);
+        r.on_frame(385, false, &frame(&r, 0.0, 0.0, 0.0, 41), 500);
+        assert_eq!(r.sample(600, 0).frame, Some(FrameInfo { counter: Some(41), sync_latency_ns: None }));
+        // The answer to a SYNC: its counter as received and rx - SYNC.
+        r.sync_sent(1_000_000);
+        r.on_frame(385, false, &frame(&r, 1.0, 2.0, 3e-3, 42), 1_004_321);
+        let s = r.sample(1_010_000, 0);
+        assert_eq!(s.frame, Some(FrameInfo { counter: Some(42), sync_latency_ns: Some(4_321) }));
+        assert!(s.core_usable());
+        // No frame since the last read: no frame info (the signals are stale by the counter).
+        r.sync_sent(2_000_000);
+        let s = r.sample(2_001_000, 0);
+        assert_eq!((s.frame, s.x_rel.status), (None, SignalStatus::Stale));
+        // A late answer to that SYNC, drained after the next SYNC went out: measured from the SYNC
+        // before it, not from the newest one.
+        r.sync_sent(3_000_000);
+        r.on_frame(385, false, &frame(&r, 0.0, 0.0, 0.0, 43), 2_900_000);
+        assert_eq!(r.sample(3_100_000, 0).frame, Some(FrameInfo { counter: Some(43), sync_latency_ns: Some(900_000) }));
+        // Two answers in one read: the newest frame's.
+        r.sync_sent(4_000_000);
+        r.on_frame(385, false, &frame(&r, 0.0, 0.0, 0.0, 44), 4_000_700);
+        r.on_frame(385, false, &frame(&r, 0.0, 0.0, 0.0, 45), 4_000_900);
+        assert_eq!(r.sample(4_001_000, 0).frame, Some(FrameInfo { counter: Some(45), sync_latency_ns: Some(900) }));
+        // A stuck node repeating its counter: the frame arrived, with the counter it carried.
+        r.on_frame(385, false, &frame(&r, 0.0, 0.0, 0.0, 45), 4_500_000);
+        let s = r.sample(4_501_000, 0);
+        assert_eq!((s.frame.and_then(|f| f.counter), s.x_rel.status), (Some(45), SignalStatus::Stale));
+        // A wrong-DLC frame is no frame.
+        r.on_frame(385, false, &[0u8; 7], 4_600_000);
+        assert_eq!(r.sample(4_601_000, 0).frame, None);
+
+        // A message without a counter: the frame is there, its counter is not.
+        let dbc = parse_dbc(crate::can::layout::tests_dbc(), "t.dbc").unwrap();
+        let cfg = CanConfig { counters: Default::default(), ..CanConfig::default() };
+        let mut r = Receiver::new(CanLayout::new(&cfg, &dbc).unwrap());
+        r.sync_sent(10);
+        r.on_frame(385, false, &[0u8; 8], 25);
+        assert_eq!(r.sample(30, 0).frame, Some(FrameInfo { counter: None, sync_latency_ns: Some(15) }));
     }
 
     #[test]

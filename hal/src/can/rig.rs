@@ -6,6 +6,11 @@
 //! command it will be held at and its answer waits in the socket for the next `read` (the lockstep
 //! call order: read, decide, write). Error frames, bus-off and a vanished interface are [`HalError`]s.
 //! Neither call allocates: the layout, the frames and the error strings are built in [`CanRig::new`].
+//!
+//! An interface that is deleted (ENODEV on read, ENXIO on write: the socket's binding died with it)
+//! leaves the socket useless even when an interface of the same name comes back. The backend then
+//! reports a HAL error every cycle and, from `read`, tries to open and bind a new socket by name at
+//! most every [`REOPEN_INTERVAL_NS`]; [`CanRig::take_reopened`] says when that worked.
 
 use std::io::ErrorKind;
 use std::time::SystemTime;
@@ -21,6 +26,12 @@ use crate::{Command, HalError, Rig, Sample};
 
 /// Most frames one `read` takes in, so a flooded bus cannot hold the RT thread.
 pub const MAX_FRAMES_PER_READ: usize = 1024;
+
+/// How often a vanished interface is looked for again, ns. An attempt is done on the RT thread
+/// inside `read`: if_nametoindex (a socket, an ioctl, a close) while the interface is absent, plus
+/// socket, bind, four socket options and a drain when it is back; a few syscalls and no allocation,
+/// bounded and rare enough not to disturb the cycle (a side thread would add a hand-over for nothing).
+pub const REOPEN_INTERVAL_NS: u64 = 200_000_000;
 
 // linux/can/error.h: classes in the error frame's id word.
 const CAN_ERR_TX_TIMEOUT: u32 = 0x001;
@@ -79,8 +90,14 @@ pub struct CanCounters {
     pub bus_off: u64,
     /// Reads that hit [`MAX_FRAMES_PER_READ`].
     pub read_limit_hits: u64,
-    /// Command or SYNC frames the kernel refused (queue full).
+    /// Command or SYNC frames the kernel refused (queue full, interface down or gone).
     pub tx_refused: u64,
+    /// Times the interface vanished (ENODEV / ENXIO) and the socket had to be replaced.
+    pub vanished: u64,
+    /// Times a new socket was bound after the interface came back.
+    pub reopened: u64,
+    /// Attempts to open it again that found no such interface.
+    pub reopen_failures: u64,
     /// Frames that came without a kernel timestamp (time of the read used).
     pub no_timestamp: u64,
 }
@@ -97,6 +114,16 @@ pub struct CanRig {
     /// Latched by a bus-off error frame until the controller reports a restart.
     bus_off: bool,
     counters: CanCounters,
+    /// The interface name, NUL-terminated, for if_nametoindex when reopening (built once).
+    iface_c: std::ffi::CString,
+    /// Monotonic time the interface was found gone, while it is.
+    gone_since_ns: Option<u64>,
+    /// Monotonic time of the next reopen attempt.
+    next_reopen_ns: u64,
+    /// Reopen attempts in the current episode.
+    attempts: u32,
+    /// A reopen succeeded and was not yet taken: (attempts, ms gone).
+    reopened: Option<(u32, u64)>,
 }
 
 impl std::fmt::Debug for CanRig {
@@ -153,6 +180,11 @@ impl CanRig {
         })?;
         // The device name lives as long as the process: HalError carries &'static str.
         let iface: &'static str = Box::leak(cfg.interface.clone().into_boxed_str());
+        let iface_c = std::ffi::CString::new(iface).map_err(|_| CanConfigError::Mapping {
+            field: "can.interface".into(),
+            value: iface.into(),
+            reason: "an interface name has no NUL bytes".into(),
+        })?;
         Ok(CanRig {
             cfg: cfg.clone(),
             iface,
@@ -163,14 +195,35 @@ impl CanRig {
             cmd_id,
             bus_off: false,
             counters: CanCounters::default(),
+            iface_c,
+            gone_since_ns: None,
+            next_reopen_ns: 0,
+            attempts: 0,
+            reopened: None,
         })
     }
 
     /// Open and bind the socket: non-blocking, kernel receive timestamps, every error class reported,
     /// our own frames not looped back. With `sync` on, the first SYNC goes out so the first read has data.
     pub fn open(&mut self) -> Result<(), HalError> {
+        let sock = self.bind_socket()?;
+        self.socket = Some(sock);
+        if self.sync.is_some() {
+            self.send_sync()?;
+        }
+        Ok(())
+    }
+
+    /// A socket bound to the interface of our name (its index looked up now), set up, queue drained.
+    /// Allocates nothing (the name's C string is built in `new`).
+    fn bind_socket(&self) -> Result<CanSocket, HalError> {
         let iface = self.iface;
-        let sock = CanSocket::open(iface).map_err(|e| open_error(iface, &e))?;
+        // SAFETY: iface_c is a valid NUL-terminated string that outlives the call.
+        let index = unsafe { libc::if_nametoindex(self.iface_c.as_ptr()) };
+        if index == 0 {
+            return Err(open_error(iface, &std::io::Error::from_raw_os_error(libc::ENODEV)));
+        }
+        let sock = CanSocket::open_iface(index).map_err(|e| open_error(iface, &e))?;
         let setup = |r: std::io::Result<()>, op: &'static str| {
             r.map_err(|e| HalError::Os { op, errno: e.raw_os_error().unwrap_or(0) })
         };
@@ -180,11 +233,61 @@ impl CanRig {
         setup(sock.set_recv_own_msgs(false), "CAN setsockopt CAN_RAW_RECV_OWN_MSGS")?;
         // Start from an empty queue: frames from before the run say nothing about now.
         while sock.read_frame().is_ok() {}
-        self.socket = Some(sock);
-        if self.sync.is_some() {
-            self.send_sync()?;
+        Ok(sock)
+    }
+
+    /// The interface vanished (ENODEV or ENXIO): the socket is dead; look for the interface
+    /// again from the next read on.
+    fn vanished(&mut self, now_ns: u64) {
+        if self.gone_since_ns.is_none() {
+            self.gone_since_ns = Some(now_ns);
+            self.next_reopen_ns = now_ns;
+            self.attempts = 0;
+            self.counters.vanished += 1;
+            self.bus_off = false;
         }
-        Ok(())
+    }
+
+    /// While the interface is gone: at most every [`REOPEN_INTERVAL_NS`], bind a new socket by name.
+    /// Ok when it is back (the old socket replaced, SYNC sent), else the HAL error of a gone interface.
+    fn try_reopen(&mut self) -> Result<(), HalError> {
+        let Some(since) = self.gone_since_ns else { return Ok(()) };
+        let gone = HalError::Device { device: self.iface, reason: GONE };
+        let now = monotonic_ns();
+        if now < self.next_reopen_ns {
+            return Err(gone);
+        }
+        self.next_reopen_ns = now + REOPEN_INTERVAL_NS;
+        self.attempts += 1;
+        match self.bind_socket() {
+            Ok(sock) => {
+                // Dropping the dead socket closes it: one close(2), no allocation.
+                self.socket = Some(sock);
+                self.gone_since_ns = None;
+                self.counters.reopened += 1;
+                self.reopened = Some((self.attempts, (now - since) / 1_000_000));
+                if self.sync.is_some() {
+                    // The node samples on the next SYNC; that this one went out is what matters.
+                    let _ = self.send_sync();
+                }
+                Ok(())
+            }
+            Err(_) => {
+                self.counters.reopen_failures += 1;
+                Err(gone)
+            }
+        }
+    }
+
+    /// After the interface vanished and a new socket was bound to it again: `Some((attempts, ms
+    /// the interface was gone))`, once.
+    pub fn take_reopened(&mut self) -> Option<(u32, u64)> {
+        self.reopened.take()
+    }
+
+    /// True while the interface is gone (the socket waits to be replaced).
+    pub fn is_gone(&self) -> bool {
+        self.gone_since_ns.is_some()
     }
 
     /// True once [`CanRig::open`] succeeded.
@@ -231,6 +334,9 @@ impl CanRig {
             }
             Err(e) => {
                 self.counters.tx_refused += 1;
+                if is_vanished(&e) {
+                    self.vanished(monotonic_ns());
+                }
                 Err(io_error(self.iface, "CAN write (SYNC)", &e))
             }
         }
@@ -278,11 +384,25 @@ impl CanRig {
                 }
                 Err(e) if e.kind() == ErrorKind::WouldBlock => break,
                 Err(e) if e.kind() == ErrorKind::Interrupted => {}
-                Err(e) => return Err(io_error(iface, "CAN recvmsg", &e)),
+                Err(e) => {
+                    if is_vanished(&e) {
+                        self.vanished(monotonic_ns());
+                    }
+                    return Err(io_error(iface, "CAN recvmsg", &e));
+                }
             }
         }
         Ok(fault)
     }
+}
+
+/// The reason of the HAL error while the interface is gone.
+const GONE: &str = "the interface is gone (deleted or unplugged: ENODEV/ENXIO); looking for it by name every 200 ms: \
+                    check the adapter and `ip link`";
+
+/// ENODEV (the binding died with the interface: reads) or ENXIO (no interface of that index: writes).
+fn is_vanished(e: &std::io::Error) -> bool {
+    matches!(e.raw_os_error(), Some(libc::ENODEV) | Some(libc::ENXIO))
 }
 
 fn open_error(iface: &'static str, e: &std::io::Error) -> HalError {
@@ -302,10 +422,7 @@ fn open_error(iface: &'static str, e: &std::io::Error) -> HalError {
 
 fn io_error(iface: &'static str, op: &'static str, e: &std::io::Error) -> HalError {
     match e.raw_os_error() {
-        Some(libc::ENODEV) | Some(libc::ENXIO) => HalError::Device {
-            device: iface,
-            reason: "the interface vanished (ENODEV): check the adapter and `ip link`",
-        },
+        Some(libc::ENODEV) | Some(libc::ENXIO) => HalError::Device { device: iface, reason: GONE },
         Some(libc::ENETDOWN) => HalError::Device {
             device: iface,
             reason:
@@ -321,6 +438,7 @@ fn io_error(iface: &'static str, op: &'static str, e: &std::io::Error) -> HalErr
 
 impl Rig for CanRig {
     fn read(&mut self) -> Result<Sample, HalError> {
+        self.try_reopen()?;
         let fault = self.drain()?;
         if self.bus_off {
             return Err(HalError::Device { device: self.iface, reason: error_class(CAN_ERR_BUSOFF) });
@@ -335,6 +453,9 @@ impl Rig for CanRig {
 
     fn write(&mut self, cmd: &Command) -> Result<(), HalError> {
         let iface = self.iface;
+        if self.is_gone() {
+            return Err(HalError::Device { device: iface, reason: GONE });
+        }
         let Some(sock) = self.socket.as_ref() else {
             return Err(HalError::Device { device: iface, reason: "not open (Backend::open was not called)" });
         };
@@ -349,6 +470,9 @@ impl Rig for CanRig {
             CanDataFrame::new(self.cmd_id, &data[..self.cmd_dlc]).ok_or(HalError::BadCommand("command frame"))?;
         if let Err(e) = sock.write_frame(&frame) {
             self.counters.tx_refused += 1;
+            if is_vanished(&e) {
+                self.vanished(monotonic_ns());
+            }
             return Err(io_error(iface, "CAN write (command)", &e));
         }
         self.send_sync()

@@ -23,6 +23,10 @@ pub struct MessageState {
     pub counter_gaps: u64,
     /// First receive time, ns (CLOCK_REALTIME).
     pub first_rx_ns: Option<u64>,
+    /// The newest frame's receive time minus the last SYNC sent before it, ns (None without SYNC).
+    pub sync_latency_ns: Option<u64>,
+    /// `frames` at the previous read: more now means a frame arrived since.
+    pub frames_at_read: u64,
 }
 
 impl MessageState {
@@ -54,9 +58,15 @@ impl MessageState {
         }
     }
 
-    /// Remember the counter as read (call once per read, after taking the statuses).
+    /// True when a frame arrived since the previous read (whatever its counter).
+    pub fn arrived_since_read(&self) -> bool {
+        self.frames != self.frames_at_read
+    }
+
+    /// Remember the counter and the frame count as read (call once per read, after taking the statuses).
     pub fn mark_read(&mut self) {
         self.counter_at_read = self.counter;
+        self.frames_at_read = self.frames;
     }
 }
 

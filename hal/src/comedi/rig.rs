@@ -211,6 +211,7 @@ impl ComediRig {
             x_rel: signal(&self.inputs[2]),
             force: signal(&self.inputs[3]),
             a_unsprung: Signal::missing(),
+            frame: None,
         }
     }
 }

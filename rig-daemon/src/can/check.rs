@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::anyhow;
 use clap::Args;
-use hal::can::{CanRig, RIG_SIGNALS};
+use hal::can::{busload, CanRig, RIG_SIGNALS};
 use hal::{Rig, SignalStatus};
 
 use crate::config::DaemonConfig;
@@ -112,6 +112,17 @@ fn report(rig: &CanRig, seen: &[SignalSeen; 4], reads: u64, elapsed: f64, errors
         rig.interface(),
         if cfg.sync { format!("SYNC {:#x} each period", cfg.sync_id) } else { "no SYNC".into() },
         cfg.period_ns
+    );
+    let frames = busload::cycle_frames(layout, cfg.sync);
+    let bits: u32 = frames.iter().map(|f| f.bits().1).sum();
+    let rate = 1e9 / cfg.period_ns as f64;
+    let _ = writeln!(
+        out,
+        "expected bus load of a run at {rate:.0} Hz ({}: {bits} bits per cycle, worst-case stuffing): {:.1} % of \
+         500 kbit/s, {:.1} % of 1 Mbit/s",
+        frames.iter().map(|f| f.name.as_str()).collect::<Vec<_>>().join(" + "),
+        100.0 * busload::load(bits, rate, 500e3),
+        100.0 * busload::load(bits, rate, 1e6)
     );
     let _ = writeln!(out, "\nmessages:");
     for (m, st) in layout.rx.iter().zip(rx.states()) {

@@ -9,9 +9,9 @@
 pub mod check;
 pub mod node;
 
-use hal::can::{CanConfigError, CanRig};
+use hal::can::{CanConfigError, CanRig, CompiledSignal};
 use hal::{Command, HalError, Rig, Sample};
-use sim_hal::{Excitation, PreparedExcitation, SimConfig, SimError, SimRig};
+use sim_hal::{DriveLimit, Excitation, PreparedExcitation, SimConfig, SimError, SimRig};
 
 use crate::config::{ConfigError, DaemonConfig};
 
@@ -36,15 +36,37 @@ pub fn config_error(e: CanConfigError) -> ConfigError {
     }
 }
 
-/// Every current the loop can command (0 ..= I_max, and the fail-safe current) must be a value of
-/// the command signal: the frame would otherwise carry a saturated, wrong current.
-fn check_current_range(cfg: &DaemonConfig, sig: &hal::can::layout::CompiledSignal) -> Result<(), ConfigError> {
+/// What a command signal can carry, SI units: (lowest, highest, half a resolution step). Its raw
+/// width bounds it, and so does its DBC `[min|max]` when the DBC gives one.
+fn si_range(sig: &CompiledSignal) -> (f64, f64, f64) {
     let (a, b) = sig.codec.range();
     let (mut lo, mut hi) = ((a * sig.scale).min(b * sig.scale), (a * sig.scale).max(b * sig.scale));
     if let Some((l, h)) = sig.limits {
         (lo, hi) = (lo.max(l), hi.min(h));
     }
-    let half_step = sig.codec.resolution() * sig.scale.abs() * 0.5;
+    (lo, hi, sig.codec.resolution() * sig.scale.abs() * 0.5)
+}
+
+/// The shaker drive goes out as y in [-peak, peak]: the largest peak the drive signal carries, and
+/// the error text (signal, message, DBC, range, fix) for an excitation beyond it.
+fn shaker_limit(cfg: &DaemonConfig, message: &str, sig: &CompiledSignal) -> DriveLimit {
+    let (lo, hi, half_step) = si_range(sig);
+    DriveLimit {
+        max_m: (-lo).min(hi).max(0.0) + half_step,
+        why: format!(
+            "the shaker drive signal {} (can.command.shaker, message {message}, DBC {}) carries only [{lo}, {hi}] m, \
+             and the drive swings to +/- the amplitude; lower the amplitude or widen the signal (bits or factor) in \
+             the DBC",
+            sig.name,
+            cfg.can.dbc.display()
+        ),
+    }
+}
+
+/// Every current the loop can command (0 ..= I_max, and the fail-safe current) must be a value of
+/// the command signal: the frame would otherwise carry a saturated, wrong current.
+fn check_current_range(cfg: &DaemonConfig, sig: &CompiledSignal) -> Result<(), ConfigError> {
+    let (lo, hi, half_step) = si_range(sig);
     let limits = &cfg.cycle.limits;
     for (field, v) in [
         ("cycle.limits.i_max_a", limits.i_max_a),
@@ -93,7 +115,13 @@ impl CanBackend {
     pub fn new(cfg: &DaemonConfig) -> Result<CanBackend, ConfigError> {
         let rig = CanRig::new(&cfg.can).map_err(config_error)?;
         check_current_range(cfg, &rig.receiver().layout().tx.current)?;
-        let exc_rig = SimRig::new(&node_sim_config(cfg)).map_err(sim_error)?;
+        let tx = &rig.receiver().layout().tx;
+        let mut exc_rig = SimRig::new(&node_sim_config(cfg)).map_err(sim_error)?;
+        // Every excitation the drive generates (the config's, an experiment step's) must fit the
+        // signal: a larger one would go out saturated in the frame, silently.
+        if let Some(s) = &tx.shaker {
+            exc_rig = exc_rig.with_drive_limit(shaker_limit(cfg, &tx.name, s)).map_err(sim_error)?;
+        }
         let drive = match rig.receiver().layout().tx.shaker {
             Some(_) => Some(exc_rig.prepare_excitation(cfg.sim.excitation.clone()).map_err(sim_error)?),
             None => None,
@@ -109,6 +137,16 @@ impl CanBackend {
     /// The CAN rig.
     pub fn rig(&self) -> &CanRig {
         &self.rig
+    }
+
+    /// The event of the interface opened again after it vanished, once (see [`CanRig::take_reopened`]).
+    pub fn take_reopened(&mut self) -> Option<crate::events::EventKind> {
+        let device = self.rig.interface();
+        self.rig.take_reopened().map(|(attempts, gone_ms)| crate::events::EventKind::HalReopened {
+            device,
+            attempts,
+            gone_ms,
+        })
     }
 
     /// The last command written, with the shaker drive that went out.

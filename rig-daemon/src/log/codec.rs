@@ -154,6 +154,8 @@ pub fn state(r: &Record) -> rig::State {
         read_failed: r.read_failed,
         external_fault: cause_to(r.external_fault),
         write_failed: r.write_failed,
+        frame_counter: r.frame_counter,
+        sync_latency_ns: r.sync_latency_ns,
     }
 }
 
@@ -196,6 +198,8 @@ pub fn record(m: &rig::State) -> Result<Record, String> {
         read_failed: m.read_failed,
         external_fault: cause_from(m.external_fault)?,
         write_failed: m.write_failed,
+        frame_counter: m.frame_counter,
+        sync_latency_ns: m.sync_latency_ns,
     })
 }
 
@@ -283,6 +287,10 @@ pub fn event_text(kind: &EventKind) -> String {
         EventKind::HalRecovered { failed_cycles, errors, suppressed } => format!(
             "hal errors ended: {failed_cycles} cycles failed, {errors} errors ({suppressed} identical repeats not logged; \
              each record's read_failed / write_failed has them all)"
+        ),
+        EventKind::HalReopened { device, attempts, gone_ms } => format!(
+            "hal reopened: {device} came back after {gone_ms} ms gone; a new socket is bound to it by name \
+             ({attempts} attempts)"
         ),
         EventKind::Overrun { missed, exec_ns } => format!(
             "overrun: {missed} deadline{} missed (exec {} us)",

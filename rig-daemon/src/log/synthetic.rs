@@ -85,6 +85,9 @@ pub fn record(k: u64) -> Record {
         write_failed: k % 409 == 7,
         current_a: 0.4 * ((k % 17) as f64 / 16.0),
         fail_safe,
+        // A CAN-like frame most cycles (counter wrapping at 256), now and then none, or no latency.
+        frame_counter: (k % 31 != 4).then_some((k % 256) as i64),
+        sync_latency_ns: (k % 31 != 4 && k % 37 != 9).then_some(400_000 + (k * 7_919) % 90_000),
     }
 }
 
@@ -262,5 +265,7 @@ pub fn sine_record(plan: &PlanSpec, k: u64) -> Record {
         read_failed: false,
         external_fault: None,
         write_failed: false,
+        frame_counter: None,
+        sync_latency_ns: None,
     }
 }

@@ -191,7 +191,7 @@ impl EventCounts {
         let slot = match kind {
             EventKind::Started { .. } => &mut self.started,
             EventKind::Safety(_) => &mut self.safety,
-            EventKind::Hal(_) | EventKind::HalRecovered { .. } => &mut self.hal,
+            EventKind::Hal(_) | EventKind::HalRecovered { .. } | EventKind::HalReopened { .. } => &mut self.hal,
             EventKind::Overrun { .. } => &mut self.overrun,
             EventKind::OverrunFailSafe { .. } => &mut self.overrun_fail_safe,
             EventKind::OverrunStop { .. } => &mut self.overrun_stop,

@@ -335,6 +335,19 @@ impl Excitation {
         }
     }
 
+    /// The largest |y| the excitation reaches, m: its amplitude (the fade-ins only scale it down, the
+    /// triangle peaks at A mid-corner), 0 at rest. What a shaker drive channel must be able to carry.
+    pub fn peak_m(&self) -> f64 {
+        match self {
+            Excitation::None => 0.0,
+            Excitation::Sine { amplitude_m, .. }
+            | Excitation::SteppedSine { amplitude_m, .. }
+            | Excitation::LinearSweep { amplitude_m, .. }
+            | Excitation::LogSweep { amplitude_m, .. }
+            | Excitation::Triangle { amplitude_m, .. } => amplitude_m.abs(),
+        }
+    }
+
     /// The base motion at `t_s` seconds of the excitation's clock (exact closed form; at rest for t < 0).
     pub fn motion(&self, t_s: f64) -> BaseMotion {
         if t_s.is_nan() || t_s < 0.0 {
