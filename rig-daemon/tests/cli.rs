@@ -55,7 +55,7 @@ fn sweep_writes_table_json_and_svg() {
 #[test]
 fn bad_input_is_named() {
     let cases: &[(&[&str], &str)] = &[
-        (&["sweep", "--laws", "fuzzy"], "must be one of"),
+        (&["sweep", "--laws", "fuzzzy"], "must be one of"),
         (&["sweep", "--laws", "nrs", "--beta", "0.8", "--gamma", "0.5"], "law.beta"),
         (&["sweep", "--hz", "15:5:1"], "STOP >= START"),
         (&["sweep", "--hz", "5:x:1"], "not a number"),

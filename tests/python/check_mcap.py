@@ -37,7 +37,7 @@ SCHEMAS = {
     "/rig/events": "foxglove.Log",
     "/rig/params": "rig.Params",
 }
-LAWS = {"passive": 0, "rakheja-sankar": 1, "nrs": 2, "skyhook": 3, "groundhook": 4, "lrd": 5}
+LAWS = {"passive": 0, "rakheja-sankar": 1, "nrs": 2, "skyhook": 3, "groundhook": 4, "lrd": 5, "fuzzy": 6}
 CONFIG_KEYS = ("config_toml", "period_ns", "backend", "version", "started_unix_ns")
 DROPPED = re.compile(r"^dropped (\d+) records \(channel full\)$")
 LOST = re.compile(r"^log write error: lost (\d+) messages")
