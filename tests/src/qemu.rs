@@ -192,10 +192,16 @@ impl QemuGuest {
         Kernel::get().map(drop)
     }
 
-    /// [`QemuGuest::run`], printing one `SKIP` line and returning `None` when QEMU cannot be had.
+    /// [`QemuGuest::run`], printing one `SKIP` line and returning `None` when QEMU cannot be had. Under
+    /// CI (`CI` set, as CI services do, and not `false` / `0`) as root, where `.ci/run` has installed
+    /// QEMU, a guest that cannot be had is a failure with the same message instead: the guest tests
+    /// must not vanish from CI unnoticed (a moved mirror, a dead snapshot archive).
     pub fn run_or_skip(&self, timeout_s: u64) -> Option<GuestOutput> {
         match self.run(Duration::from_secs(timeout_s)) {
             Ok(o) => Some(o),
+            Err(e) if required_here() => {
+                panic!("QEMU guest test cannot run under CI: {e} (unset CI to let it skip)")
+            }
             Err(e) => {
                 println!("SKIP: QEMU guest test not run: {e}");
                 None
@@ -695,6 +701,13 @@ pub fn base64_decode(text: &str) -> Vec<u8> {
         }
     }
     out
+}
+
+/// True under CI as root: the guest tests must run there (see [`QemuGuest::run_or_skip`]).
+fn required_here() -> bool {
+    let ci = std::env::var("CI").is_ok_and(|v| !v.is_empty() && v != "false" && v != "0");
+    // SAFETY: geteuid has no preconditions and cannot fail.
+    ci && unsafe { libc::geteuid() } == 0
 }
 
 #[cfg(test)]
