@@ -124,7 +124,8 @@ pub struct CommandConfig {
     pub message: String,
     /// Signal carrying the damper current.
     pub current: String,
-    /// Signal carrying the shaker drive (base displacement setpoint); absent: not sent.
+    /// Signal carrying the shaker drive (base displacement setpoint). Left out: the default
+    /// `"ShakerDrive"`; `""`: no shaker drive is sent (a shaker with its own controller).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub shaker: Option<String>,
     /// SI units per DBC unit of the current signal (absent: from its DBC unit, "A" or "mA").

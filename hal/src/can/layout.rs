@@ -404,7 +404,8 @@ impl CanLayout {
         let msg = find_message(dbc, "can.command.message", &c.message)?;
         let current =
             compile_signal(dbc, msg, "can.command.current", &c.current, c.current_scale, Some(Quantity::Current))?;
-        let shaker = match &c.shaker {
+        // `shaker = ""` unmaps it: a field left out takes the default mapping (serde default).
+        let shaker = match c.shaker.as_deref().filter(|s| !s.is_empty()) {
             Some(s) => Some(compile_signal(dbc, msg, "can.command.shaker", s, c.shaker_scale, Some(Quantity::Length))?),
             None => None,
         };
@@ -497,6 +498,10 @@ BO_ 512 Rig_Command: 4 Rig
         assert!(l.slots[3].is_none());
         assert_eq!(l.slots[0].unwrap().2, 750_000, "1.5 periods by default");
         assert!((l.signal(2).unwrap().resolution_si() - 1e-7).abs() < 1e-20);
+        assert!(l.tx.shaker.is_some(), "the shaker drive is mapped by default");
+        // `shaker = ""` in the config: no shaker drive in the command frame.
+        let cfg: CanConfig = toml::from_str("[command]\nshaker = \"\"\n").unwrap();
+        assert!(CanLayout::new(&cfg, &dbc()).unwrap().tx.shaker.is_none());
     }
 
     #[test]
