@@ -193,3 +193,91 @@ fn quarter_car_sweep_at_several_c_max() {
     let o = rig(&["sweep", "--laws", "passive", "--c-max", "4000", "--hz", "5", "--quiet"]);
     assert!(!o.status.success() && text(&o).contains("needs the ideal damper"), "{}", text(&o));
 }
+
+#[test]
+fn damper_map_from_a_characterisation_log() {
+    let dir = temp_dir("fromlog");
+    let cfg = root().join("config/damper-rig.toml");
+    let (plan, logs) = (root().join("plans/damper-map.toml"), dir.join("logs"));
+    let o = rig(&[
+        "sim",
+        "--experiment",
+        plan.to_str().unwrap(),
+        "--config",
+        cfg.to_str().unwrap(),
+        "--log-dir",
+        logs.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let log = std::fs::read_dir(&logs)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .unwrap();
+    let map_path = dir.join("map.json");
+    let speeds = "0.01,0.02,0.05,0.1,0.2";
+    let from_log = |extra: &[&str]| {
+        let mut args = vec!["damper-map", "--from-log", log.to_str().unwrap(), "--out", map_path.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        rig(&args)
+    };
+    let o = from_log(&["--velocities-mps", speeds]);
+    assert!(o.status.success(), "{}", text(&o));
+    println!("{}", text(&o));
+    // The map learned from the logged (noisy, estimated) data against the simulated damper's own
+    // steady force, relative to the force at the top current at that velocity: within 2 % from
+    // 0.02 m/s up (measured: 1.1 %), within 10 % at 0.01 m/s (measured: 8 %), where the estimator's
+    // velocity error of a few mm/s lands on the friction term's steep turn (150 s/m inside tanh).
+    let map_cfg: controllers::DamperMapConfig =
+        serde_json::from_str(&std::fs::read_to_string(&map_path).unwrap()).unwrap();
+    let map = controllers::DamperMap::new(&map_cfg).unwrap();
+    let daemon = rig_daemon::config::DaemonConfig::load(&cfg).unwrap();
+    let model = &daemon.sim.damper;
+    let mut worst = [0.0f64; 2];
+    for v in [-0.2, -0.1, -0.05, -0.02, -0.01, 0.01, 0.02, 0.05, 0.1, 0.2] {
+        for k in 0..=8 {
+            let i = 0.05 * k as f64;
+            let want = model.steady_force(v, i, 1.0).unwrap();
+            let scale = model.steady_force(v, 0.4, 1.0).unwrap().abs();
+            let slow = (v.abs() < 0.015) as usize;
+            worst[slow] = worst[slow].max((map.force(v, i) - want).abs() / scale);
+        }
+    }
+    println!("worst cell error: {:.2} % from 0.02 m/s, {:.2} % at 0.01 m/s", worst[0] * 100.0, worst[1] * 100.0);
+    assert!(worst[0] < 0.02 && worst[1] < 0.10, "{worst:?}");
+    // Its inverse finds the current of a force the model gives between the cells (0.125 A at 0.15 m/s)
+    // to within 0.03 A, a 13th of the range.
+    let f = model.steady_force(0.15, 0.125, 1.0).unwrap();
+    let got = map.current(0.15, f).current_a;
+    assert!((got - 0.125).abs() < 0.03, "{got}");
+
+    // Bad input is named.
+    let o = from_log(&["--velocities-mps", "0.01,0.02,0.05,0.1,0.3"]);
+    assert!(!o.status.success() && text(&o).contains("too few samples (< 10) at 0 A and -0.3 m/s"), "{}", text(&o));
+    let o = from_log(&["--velocities-mps", "0.1,0.11"]);
+    assert!(!o.status.success() && text(&o).contains("would share samples"), "{}", text(&o));
+    let bed = dir.join("bed");
+    // The plan on a rig without a load cell.
+    let text_cfg = std::fs::read_to_string(&cfg).unwrap();
+    assert!(text_cfg.contains("[sim.sensors.load_cell]\nenabled = true"));
+    let no_cell = dir.join("no-load-cell.toml");
+    std::fs::write(
+        &no_cell,
+        text_cfg.replace("[sim.sensors.load_cell]\nenabled = true", "[sim.sensors.load_cell]\nenabled = false"),
+    )
+    .unwrap();
+    let o = rig(&[
+        "sim",
+        "--experiment",
+        plan.to_str().unwrap(),
+        "--config",
+        no_cell.to_str().unwrap(),
+        "--log-dir",
+        bed.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let bed_log = std::fs::read_dir(&bed).unwrap().map(|e| e.unwrap().path()).next().unwrap();
+    let o =
+        rig(&["damper-map", "--from-log", bed_log.to_str().unwrap(), "--velocities-mps", speeds, "--out", "x.json"]);
+    assert!(!o.status.success() && text(&o).contains("needs a load cell"), "{}", text(&o));
+}
