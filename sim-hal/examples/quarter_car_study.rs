@@ -24,6 +24,7 @@
 //!   of the stroke over the whole run, reductions against passive at C_max = 12 000 and at 6 000.
 
 use controllers::filters::Biquad;
+use controllers::fuzzy::RuleSets;
 use controllers::{truth_states, FuzzyConfig, Law, LawKind};
 use hal::{Command, Rig};
 use sim_hal::{
@@ -54,9 +55,9 @@ enum Controller {
     /// A law fed the stroke through a 2nd-order high-pass at `cutoff` Hz, as the daemon's estimator
     /// removes the offset of x_r (0.2 Hz there) before the laws see it.
     LawHp(LawKind, f64),
-    /// The fuzzy law of 6.2 (`LawKind::Fuzzy`, the default sets and rules) with its output universe
-    /// [0, C_max] of the run, fed x_b', x_w', the stroke rate and x_b''.
-    Fuzzy,
+    /// The fuzzy law of 6.2 (`LawKind::Fuzzy`, the default sets) with its output universe [0, C_max] of
+    /// the run, fed x_b', x_w', the stroke rate and x_b'', with rule tables 14, 15, 16 on or off.
+    Fuzzy([bool; 3]),
 }
 
 impl Controller {
@@ -69,7 +70,11 @@ impl Controller {
                 k => k.name().into(),
             },
             Controller::LawHp(k, fc) => format!("{} hp {fc} Hz", k.name()),
-            Controller::Fuzzy => "fuzzy".into(),
+            Controller::Fuzzy([true, true, true]) => "fuzzy".into(),
+            Controller::Fuzzy(on) => {
+                let t: Vec<&str> = ["14", "15", "16"].iter().zip(on).filter(|(_, &b)| b).map(|(t, _)| *t).collect();
+                format!("fuzzy T{}", t.join("+T"))
+            }
         }
     }
 }
@@ -93,8 +98,9 @@ impl Running {
             Controller::LawHp(k, fc) => {
                 Running::LawHp(Law::new(k).expect("law parameters"), Biquad::high_pass(fc).expect("cutoff"))
             }
-            Controller::Fuzzy => {
-                let cfg = FuzzyConfig { c_max_nspm: c_max, ..FuzzyConfig::default() };
+            Controller::Fuzzy([a, b, c]) => {
+                let rule_sets = RuleSets { sprung_velocity: a, unsprung_velocity: b, sprung_acceleration: c };
+                let cfg = FuzzyConfig { c_max_nspm: c_max, rule_sets, ..FuzzyConfig::default() };
                 Running::Law(Law::new(LawKind::Fuzzy(cfg)).expect("fuzzy parameters"))
             }
         }
@@ -291,8 +297,11 @@ fn main() {
         Controller::Law(LawKind::RakhejaSankar { beta: 0.0 }),
         Controller::LawHp(LawKind::RakhejaSankar { beta: 0.0 }, 0.2),
         Controller::Law(LawKind::Lrd { delta_m: LRD_DELTA, beta: 0.0 }),
-        Controller::Fuzzy,
+        Controller::Fuzzy([true; 3]),
     ];
+    // The fuzzy law with fewer rule tables (at C_max 12 000 only): how much the "medium" pull of the
+    // neutral rows (docs/fuzzy.md) decides its result.
+    let fuzzy_variants = [[true, false, false], [true, false, true], [true, true, false]].map(Controller::Fuzzy);
 
     // Fig. 104: every (law, C_max), plus C_max = 12 000 for the steady-state reading of Table 18.
     let c_list: Vec<f64> = C_MAX.iter().copied().chain([C_TIME]).collect();
@@ -307,6 +316,9 @@ fn main() {
         jobs.push((Controller::Law(LawKind::Lrd { delta_m: d, beta: 0.0 }), C_TIME));
     }
     jobs.push((Controller::Passive(C_NOMINAL), C_TIME));
+    for f in fuzzy_variants {
+        jobs.push((f, C_TIME));
+    }
     let sweeps = par_map(&jobs, |&(l, c)| sweep(l, c, lag_s, quick));
     let get = |name: &str, c: f64| -> &Vec<Point> {
         let i = jobs.iter().position(|(l, cc)| l.name() == name && *cc == c).expect("job");
@@ -368,6 +380,13 @@ fn main() {
     }
     let (a, x) = rms_pair(get(&Controller::Passive(C_NOMINAL).name(), C_TIME), Reading::Peak);
     println!("  passive {C_NOMINAL:.0}: RMS acc {a:.2} m/s^2, RMS stroke {x:.4} m (peak reading)\n");
+    println!("Fuzzy rule tables at C_max {C_TIME:.0} (peak reading; time-RMS reading):");
+    for f in [Controller::Fuzzy([true; 3])].iter().chain(&fuzzy_variants) {
+        let (a, x) = rms_pair(get(&f.name(), C_TIME), Reading::Peak);
+        let (ar, xr) = rms_pair(get(&f.name(), C_TIME), Reading::Rms);
+        println!("  {}: RMS acc {a:.2} m/s^2, RMS stroke {x:.4} m; {ar:.2}, {xr:.4}", f.name());
+    }
+    println!();
 
     // Per-frequency detail at C_max = 12 000 (figs. 102-103).
     println!("## Peak |x_b''| (m/s^2) / peak stroke (m) / mean stroke (m) per frequency, C_max {C_TIME:.0}\n");
@@ -421,6 +440,7 @@ fn main() {
     let chirp =
         Excitation::LinearSweep { amplitude_m: Y, f_start_hz: 0.1, f_end_hz: 10.0, duration_s: 20.0, ramp_s: 0.5 };
     let mut td_jobs: Vec<Controller> = laws.to_vec();
+    td_jobs.extend(fuzzy_variants);
     td_jobs.push(Controller::Passive(C_NOMINAL));
     let td = par_map(&td_jobs, |&l| simulate(&car(C_TIME, lag_s, chirp.clone()), l, C_TIME, 20.0, 0.0));
     let base = td[0];
