@@ -15,12 +15,11 @@
 //!   older than the staleness limit.
 
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
 
-use hal::can::{CanConfig, CanLayout};
 use hal::SignalStatus;
-use rig_daemon::log::read_states;
-use rig_tests::qemu::{base64_decode, rig_binary, QemuGuest};
+
+#[path = "common/can_guest.rs"]
+mod can_guest;
 
 /// The daemon config in the guest (shared with qemu_can_faults.rs).
 const BASE: &str = include_str!("../qemu/can-guest.toml");
@@ -66,10 +65,6 @@ echo "BEGIN mcap"; base64 /tmp/logs/*.mcap; echo "END mcap"
 echo "BEGIN node"; cat /tmp/node.csv; echo "END node"
 exit $rc
 "#;
-
-fn workspace() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("workspace root").to_path_buf()
-}
 
 /// One answer of the node (a row of its --log CSV).
 #[derive(Debug)]
@@ -121,37 +116,10 @@ fn node_rows(csv: &str) -> Vec<NodeRow> {
 
 #[test]
 fn daemon_and_sim_node_close_the_loop_over_vcan() {
-    let dir = std::env::temp_dir().join(format!("rig-qemu-can-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let cfg_path = dir.join("c.toml");
-    std::fs::write(&cfg_path, config()).unwrap();
-    let dbc = workspace().join("config/can/rig-sensor-node.dbc");
-    let guest = QemuGuest::new()
-        .modules(&["vcan", "can-raw"])
-        .binary(rig_binary())
-        .file(&cfg_path, "/work/c.toml")
-        .file(&dbc, "/work/config/can/rig-sensor-node.dbc")
-        .memory_mb(512)
-        .script(SCRIPT);
-    let Some(out) = guest.run_or_skip(240) else { return };
-    if let Some(p) = std::env::var_os("RIG_QEMU_DUMP") {
-        std::fs::write(p, &out.serial).unwrap();
-    }
-    out.assert_passed();
-    let _ = std::fs::remove_dir_all(&dir);
-
-    // The layout the daemon used, compiled on the host from the same files.
-    let mut can: CanConfig = toml::from_str::<toml::Table>(&config()).unwrap()["can"].clone().try_into().unwrap();
-    can.dbc = dbc;
-    let layout = CanLayout::new(&can, &hal::can::layout::load_dbc(&can.dbc).unwrap()).unwrap();
-    let sig: Vec<_> = (0..3).map(|i| layout.signal(i).unwrap().clone()).collect();
+    let Some(run) = can_guest::run("can", &config(), SCRIPT) else { return };
+    let (out, log, sig, layout) = (run.out, run.log, run.signals, run.layout);
 
     let node = node_rows(&out.section("node").expect("node section"));
-    let mcap = base64_decode(&out.section("mcap").expect("mcap section"));
-    let log_path = std::env::temp_dir().join(format!("rig-qemu-can-{}.mcap", std::process::id()));
-    std::fs::write(&log_path, &mcap).unwrap();
-    let log = read_states(&log_path).expect("the daemon's log reads");
-    let _ = std::fs::remove_file(&log_path);
     let recs = &log.records;
     assert!(recs.len() >= 250, "{} cycles logged", recs.len());
     assert!(node.len() >= recs.len(), "{} answers for {} cycles", node.len(), recs.len());

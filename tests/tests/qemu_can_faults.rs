@@ -13,13 +13,11 @@
 //! summary counts the junk; the downed interface is a logged HAL error (ENETDOWN) with the loop
 //! fail-safe, and the loop recovers by itself when the interface is up again.
 
-use std::path::{Path, PathBuf};
-
-use hal::can::{CanConfig, CanLayout};
 use hal::SignalStatus;
-use rig_daemon::log::read_states;
 use rig_daemon::safety::FailCause;
-use rig_tests::qemu::{base64_decode, rig_binary, QemuGuest};
+
+#[path = "common/can_guest.rs"]
+mod can_guest;
 
 const PERIOD_NS: u64 = 20_000_000;
 /// The staleness limit here: 40 ms, not the 15 ms of qemu_can.rs. Under TCG on a busy host the time
@@ -80,10 +78,6 @@ echo "BEGIN node2"; cat /tmp/node2.csv; echo "END node2"
 exit $rc
 "#;
 
-fn workspace() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("workspace root").to_path_buf()
-}
-
 /// One answer of a node: raw values sent and the junk frames that followed it.
 #[derive(Debug, Clone, Copy)]
 struct Answer {
@@ -115,38 +109,12 @@ fn count_before(text: &str, label: &str) -> u64 {
 
 #[test]
 fn can_faults_node_loss_junk_frames_and_interface_down() {
-    let dir = std::env::temp_dir().join(format!("rig-qemu-can-faults-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let cfg_path = dir.join("c.toml");
-    std::fs::write(&cfg_path, config()).unwrap();
-    let dbc = workspace().join("config/can/rig-sensor-node.dbc");
-    let guest = QemuGuest::new()
-        .modules(&["vcan", "can-raw"])
-        .binary(rig_binary())
-        .file(&cfg_path, "/work/c.toml")
-        .file(&dbc, "/work/config/can/rig-sensor-node.dbc")
-        .memory_mb(512)
-        .script(SCRIPT);
-    let Some(out) = guest.run_or_skip(240) else { return };
-    if let Some(p) = std::env::var_os("RIG_QEMU_DUMP") {
-        std::fs::write(p, &out.serial).unwrap();
-    }
-    out.assert_passed();
-    let _ = std::fs::remove_dir_all(&dir);
-
-    let mut can: CanConfig = toml::from_str::<toml::Table>(&config()).unwrap()["can"].clone().try_into().unwrap();
-    can.dbc = dbc;
-    let layout = CanLayout::new(&can, &hal::can::layout::load_dbc(&can.dbc).unwrap()).unwrap();
-    let sig: Vec<_> = (0..3).map(|i| layout.signal(i).unwrap().clone()).collect();
+    let Some(run) = can_guest::run("can-faults", &config(), SCRIPT) else { return };
+    let (out, log, sig) = (run.out, run.log, run.signals);
     let decode = |a: &Answer| [0, 1, 2].map(|s| sig[s].raw_to_si(a.raw[s]));
 
     let node1 = answers(&out.section("node1").expect("node1 section"));
     let node2 = answers(&out.section("node2").expect("node2 section"));
-    let mcap = base64_decode(&out.section("mcap").expect("mcap section"));
-    let log_path = std::env::temp_dir().join(format!("rig-qemu-can-faults-{}.mcap", std::process::id()));
-    std::fs::write(&log_path, &mcap).unwrap();
-    let log = read_states(&log_path).expect("the daemon's log reads");
-    let _ = std::fs::remove_file(&log_path);
     let recs = &log.records;
     let timing: std::collections::HashMap<u64, _> = log.timings.iter().map(|t| (t.cycle, *t)).collect();
     // A failed read logs a default sample whose statuses say Fresh: `read_failed` tells them apart.

@@ -9,11 +9,11 @@
 //! names the gone interface); exactly one `hal reopened` event once vcan0 is back; then fresh samples,
 //! bit for bit the new node's frames matched by their counters, and the law drives again.
 
-use hal::can::{CanConfig, CanLayout};
 use hal::SignalStatus;
-use rig_daemon::log::read_states;
 use rig_daemon::record::Record;
-use rig_tests::qemu::{base64_decode, rig_binary, QemuGuest};
+
+#[path = "common/can_guest.rs"]
+mod can_guest;
 
 /// The daemon config in the guest: the one of qemu_can_faults.rs (50 Hz, 40 ms staleness), for 10 s.
 fn config() -> String {
@@ -78,35 +78,9 @@ fn answers(csv: &str) -> Vec<(i64, [i64; 3])> {
 
 #[test]
 fn can_interface_deleted_and_created_again_is_reopened() {
-    let dir = std::env::temp_dir().join(format!("rig-qemu-can-reopen-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let cfg_path = dir.join("c.toml");
-    std::fs::write(&cfg_path, config()).unwrap();
-    let dbc = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/can/rig-sensor-node.dbc");
-    let guest = QemuGuest::new()
-        .modules(&["vcan", "can-raw"])
-        .binary(rig_binary())
-        .file(&cfg_path, "/work/c.toml")
-        .file(&dbc, "/work/config/can/rig-sensor-node.dbc")
-        .memory_mb(512)
-        .script(SCRIPT);
-    let Some(out) = guest.run_or_skip(240) else { return };
-    if let Some(p) = std::env::var_os("RIG_QEMU_DUMP") {
-        std::fs::write(p, &out.serial).unwrap();
-    }
-    out.assert_passed();
-    let _ = std::fs::remove_dir_all(&dir);
-
-    let mut can: CanConfig = toml::from_str::<toml::Table>(&config()).unwrap()["can"].clone().try_into().unwrap();
-    can.dbc = dbc;
-    let layout = CanLayout::new(&can, &hal::can::layout::load_dbc(&can.dbc).unwrap()).unwrap();
-    let sig: Vec<_> = (0..3).map(|i| layout.signal(i).unwrap().clone()).collect();
+    let Some(run) = can_guest::run("can-reopen", &config(), SCRIPT) else { return };
+    let (out, log, sig) = (run.out, run.log, run.signals);
     let node2 = answers(&out.section("node2").expect("node2 section"));
-    let mcap = base64_decode(&out.section("mcap").expect("mcap section"));
-    let log_path = std::env::temp_dir().join(format!("rig-qemu-can-reopen-{}.mcap", std::process::id()));
-    std::fs::write(&log_path, &mcap).unwrap();
-    let log = read_states(&log_path).expect("the daemon's log reads");
-    let _ = std::fs::remove_file(&log_path);
     let recs = &log.records;
     assert!(recs.len() >= 350, "{} cycles logged", recs.len());
     let fresh = |r: &Record| !r.read_failed && r.status[..3].iter().all(|s| *s == SignalStatus::Fresh);
