@@ -86,18 +86,8 @@ struct Answer {
 }
 
 fn answers(csv: &str) -> Vec<Answer> {
-    let mut lines = csv.lines();
-    let header: Vec<&str> = lines.next().expect("node log header").split(',').collect();
-    let col = |name: &str| header.iter().position(|h| *h == name).unwrap_or_else(|| panic!("no column {name}"));
-    let c = [col("a_base_raw"), col("a_mass_raw"), col("x_rel_raw"), col("junk_frames")];
-    lines
-        .filter(|l| !l.trim().is_empty())
-        .map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            let i = |k: usize| f[c[k]].parse::<i64>().unwrap_or_else(|e| panic!("{l}: {e}"));
-            Answer { raw: [i(0), i(1), i(2)], junk: i(3) as u64 }
-        })
-        .collect()
+    let rows = can_guest::int_columns(csv, &["a_base_raw", "a_mass_raw", "x_rel_raw", "junk_frames"]);
+    rows.into_iter().map(|r| Answer { raw: [r[0], r[1], r[2]], junk: r[3] as u64 }).collect()
 }
 
 /// The number after `label` in `text` (e.g. "7 wrong DLC" with label " wrong DLC" -> 7).

@@ -62,18 +62,8 @@ exit $rc
 
 /// (counter, raw a_base, a_mass, x_rel) of each answer in a node's CSV log.
 fn answers(csv: &str) -> Vec<(i64, [i64; 3])> {
-    let mut lines = csv.lines();
-    let header: Vec<&str> = lines.next().expect("node log header").split(',').collect();
-    let col = |name: &str| header.iter().position(|h| *h == name).unwrap_or_else(|| panic!("no column {name}"));
-    let c = [col("counter"), col("a_base_raw"), col("a_mass_raw"), col("x_rel_raw")];
-    lines
-        .filter(|l| !l.trim().is_empty())
-        .map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            let i = |k: usize| f[c[k]].parse::<i64>().unwrap_or_else(|e| panic!("{l}: {e}"));
-            (i(0), [i(1), i(2), i(3)])
-        })
-        .collect()
+    let rows = can_guest::int_columns(csv, &["counter", "a_base_raw", "a_mass_raw", "x_rel_raw"]);
+    rows.into_iter().map(|r| (r[0], [r[1], r[2], r[3]])).collect()
 }
 
 #[test]

@@ -53,3 +53,18 @@ pub fn run(name: &str, config: &str, script: &str) -> Option<CanGuestRun> {
     let _ = std::fs::remove_dir_all(&dir);
     Some(CanGuestRun { out, log, signals, layout })
 }
+
+/// The integer columns `names` of each row of a node's CSV log (`rig sim-node --log`), in order.
+pub fn int_columns(csv: &str, names: &[&str]) -> Vec<Vec<i64>> {
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().expect("node log header").split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap_or_else(|| panic!("no column {name}"));
+    let c: Vec<usize> = names.iter().map(|n| col(n)).collect();
+    lines
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            c.iter().map(|&k| f[k].parse::<i64>().unwrap_or_else(|e| panic!("{l}: {e}"))).collect()
+        })
+        .collect()
+}
