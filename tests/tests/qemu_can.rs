@@ -53,6 +53,13 @@ ip link add dev vcan0 type vcan
 ip link set vcan0 up
 cd /work
 rig check-config c.toml
+# Commissioning first, against a node of its own: rig can-check on the real socket.
+rig sim-node --config c.toml --log /tmp/check-node.csv &
+CN=$!
+sleep 0.5
+rig can-check --config c.toml --seconds 1 > /tmp/check.txt 2>&1
+kill $CN; wait $CN || true
+echo "BEGIN check"; cat /tmp/check.txt; echo "END check"
 rig sim-node --config c.toml --log /tmp/node.csv &
 NODE=$!
 n=0; while [ ! -s /tmp/node.csv ] && [ $n -lt 200 ]; do sleep 0.1; n=$((n+1)); done
@@ -118,6 +125,20 @@ fn node_rows(csv: &str) -> Vec<NodeRow> {
 fn daemon_and_sim_node_close_the_loop_over_vcan() {
     let Some(run) = can_guest::run("can", &config(), SCRIPT) else { return };
     let (out, log, sig, layout) = (run.out, run.log, run.signals, run.layout);
+
+    // rig can-check saw every mapped signal and printed the bus load the host computes from the same
+    // layout (hal::can::busload) for the config's rate.
+    let check = out.section("check").expect("check section");
+    println!("{check}");
+    let can_sync = toml::from_str::<toml::Table>(&config()).unwrap()["can"]["sync"].as_bool().unwrap_or(true);
+    let frames = hal::can::busload::cycle_frames(&layout, can_sync);
+    let bits: u32 = frames.iter().map(|f| f.bits().1).sum();
+    assert!(check.contains(&format!("{bits} bits per cycle")), "expected {bits} bits per cycle in:\n{check}");
+    assert!(check.contains("expected bus load of a run at 50 Hz"), "{check}");
+    let data_line = check.lines().find(|l| l.trim_start().starts_with("SensorNode_Data")).expect("the sensor message");
+    let frames_seen: u64 =
+        data_line.split("frames").next().unwrap().split_whitespace().last().unwrap().parse().unwrap();
+    assert!(frames_seen >= 10, "can-check saw {frames_seen} sensor frames in 1 s at 50 Hz: {data_line}");
 
     let node = node_rows(&out.section("node").expect("node section"));
     let recs = &log.records;
