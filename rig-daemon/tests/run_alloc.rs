@@ -70,6 +70,14 @@ fn the_rt_loop_does_not_allocate_after_warm_up() {
         |at_s: f64, kind| FaultConfig { at_s, duration_s: 0.005, kind, signal: FaultSignal::XRel, magnitude: 0.0 };
     cfg.sim.faults =
         vec![fault(0.96, FaultKind::Nan), fault(1.0, FaultKind::ReadError), fault(1.08, FaultKind::WriteError)];
+    // The config's current map, which the steps without i_max_a use, is the shipped damper map: its
+    // inverse runs on the RT thread under the passive, R-S, N-R-S and fuzzy steps.
+    cfg.cycle.current_map = controllers::CurrentMapConfig::DamperMap {
+        c_max_nspm: 300.0,
+        file: Some(concat!(env!("CARGO_MANIFEST_DIR"), "/../config/maps/bed-mr.json").into()),
+        map: None,
+    };
+    rig_daemon::config::read_current_map_file(&mut cfg.cycle.current_map, "cycle.current_map").unwrap();
     let (mut backend, mut cycle) = cfg.build().unwrap();
     // Experiment steps after the warm-up switch law, current map and excitation on the RT thread.
     let plan = rig_daemon::experiment::parse(
@@ -78,14 +86,16 @@ fn the_rt_loop_does_not_allocate_after_warm_up() {
          excitation = { kind = \"sine\", amplitude_m = 0.002, freq_hz = 9.0 }\n\
          [[block]]\nkind = \"step\"\nname = \"b\"\nlaws = [{ law = \"rakheja-sankar\" }, { law = \"nrs\" }]\n\
          i_max_a = [0.3, 0.2]\nduration_s = 0.05\n\
-         excitation = { kind = \"stepped-sine\", amplitude_m = 0.002, freqs_hz = [7.0, 11.0], dwell_s = 0.1 }\n",
+         excitation = { kind = \"stepped-sine\", amplitude_m = 0.002, freqs_hz = [7.0, 11.0], dwell_s = 0.1 }\n\
+         [[block]]\nkind = \"step\"\nname = \"c\"\nlaw = { law = \"fuzzy\", c_max_nspm = 300.0 }\nduration_s = 0.9\n",
         "alloc plan",
         &cfg.cycle.current_map,
     )
     .unwrap();
     let mut schedule =
         rig_daemon::experiment::Schedule::new(&plan, cfg.sim.period_ns, &cfg.cycle.limits, Some(&backend)).unwrap();
-    assert!(schedule.start_cycle(1) > WARM_UP && schedule.end_cycle() <= 1200);
+    // The fuzzy step outlasts the estimator's re-settling after the injected read error at 1 s.
+    assert!(schedule.start_cycle(1) > WARM_UP && schedule.end_cycle() <= 2100);
     let info = RunInfo {
         config_toml: toml::to_string(&cfg).unwrap(),
         period_ns: cfg.sim.period_ns,
@@ -96,7 +106,7 @@ fn the_rt_loop_does_not_allocate_after_warm_up() {
     let (logger, sink) = Logger::start(&cfg.log, info).unwrap();
     let shared = Arc::new(Shared::default());
     let loop_cfg = LoopConfig {
-        max_deadlines: Some(1200),
+        max_deadlines: Some(2100),
         overrun: cfg.overrun.clone(),
         hal_stop_after: 0,
         fail_safe_a: cfg.cycle.limits.fail_safe_a,
@@ -134,5 +144,10 @@ fn the_rt_loop_does_not_allocate_after_warm_up() {
     assert!(checked + WARM_UP + 10 >= report.cycles, "the hook saw the cycles: {checked} of {}", report.cycles);
     assert_eq!(WORST.load(Ordering::Relaxed), 0, "the RT loop allocated after warm-up");
     assert!(stats.messages_written > 1000, "the real logger took the pushes: {stats:?}");
+    // The fuzzy step's law ran (through the damper map), not only the fail-safe.
+    let log = std::fs::read_dir(dir.join("logs")).unwrap().map(|e| e.unwrap().path()).next().unwrap();
+    let log = rig_daemon::log::read_states(&log).unwrap();
+    let fuzzy = log.records.iter().filter(|r| r.branch == controllers::Branch::Fuzzy && r.fail_safe.is_none()).count();
+    assert!(fuzzy >= 30, "{fuzzy} cycles of the fuzzy law out of fail-safe");
     std::fs::remove_dir_all(&dir).ok();
 }
