@@ -200,7 +200,6 @@ pub fn data_set_from_log(
         bail!("{shown}: the force signal is never fresh: a damper map needs a load cell (sim.sensors.load_cell, or a force channel)");
     }
     let mut currents: Vec<f64> = cells.keys().map(|k| f64::from_bits(k.0)).collect();
-    currents.dedup();
     currents.sort_by(f64::total_cmp);
     currents.dedup();
     if currents.len() < 2 {
@@ -221,7 +220,7 @@ pub fn data_set_from_log(
             let k = sorted.iter().position(|&s| s == v.abs()).unwrap_or(0);
             let Some(&(n, sum, sq)) = cells.get(&(i.to_bits(), k, v > 0.0)).filter(|c| c.0 >= 10) else {
                 bail!(
-                    "{shown}: too few samples (< 10) at {i} A and {v} m/s: the run must stroke the damper at that speed,                      in that direction, with that current held (or widen --tolerance, shorten --skip-s)"
+                    "{shown}: too few samples (< 10) at {i} A and {v} m/s: the run must stroke the damper at that speed, in that direction, with that current held (or widen --tolerance, shorten --skip-s)"
                 );
             };
             let mean = sum / n as f64;
