@@ -26,16 +26,7 @@ pub struct InputSets {
 impl InputSets {
     /// Check `0 <= core < support`, both finite; `name` prefixes the error's parameter path.
     pub fn validate(&self, name: &str) -> Result<(), ParamError> {
-        check_range(&format!("{name}.core"), self.core, 0.0, f64::MAX)?;
-        check_range(&format!("{name}.support"), self.support, 0.0, f64::MAX)?;
-        if self.support <= self.core {
-            return Err(ParamError::new(
-                format!("{name}.support"),
-                self.support,
-                format!("must exceed {name}.core = {}", self.core),
-            ));
-        }
-        Ok(())
+        core_below_support(name, self.core, self.support, f64::MAX)
     }
 
     /// Memberships `[negative, neutral, positive]` of `x`. NaN counts as 0 (neutral); infinities are
@@ -79,16 +70,7 @@ impl Default for OutputSets {
 impl OutputSets {
     /// Check `0 <= core < support <= 0.5`.
     pub fn validate(&self, name: &str) -> Result<(), ParamError> {
-        check_range(&format!("{name}.core"), self.core, 0.0, 0.5)?;
-        check_range(&format!("{name}.support"), self.support, 0.0, 0.5)?;
-        if self.support <= self.core {
-            return Err(ParamError::new(
-                format!("{name}.support"),
-                self.support,
-                format!("must exceed {name}.core = {}", self.core),
-            ));
-        }
-        Ok(())
+        core_below_support(name, self.core, self.support, 0.5)
     }
 
     /// Corners of set `k` (0 small, 1 medium, 2 large) as `[a, b, c, d]`: 0 below `a`, rising to 1 at `b`,
@@ -121,4 +103,14 @@ pub(crate) fn trapezoid(t: [f64; 4], u: f64) -> f64 {
     } else {
         (d - u) / (d - c)
     }
+}
+
+/// `0 <= core < support <= max`, both finite; errors name `{name}.core` / `{name}.support`.
+fn core_below_support(name: &str, core: f64, support: f64, max: f64) -> Result<(), ParamError> {
+    check_range(&format!("{name}.core"), core, 0.0, max)?;
+    check_range(&format!("{name}.support"), support, 0.0, max)?;
+    if support <= core {
+        return Err(ParamError::new(format!("{name}.support"), support, format!("must exceed {name}.core = {core}")));
+    }
+    Ok(())
 }
