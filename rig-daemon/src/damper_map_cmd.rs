@@ -79,14 +79,6 @@ fn velocities(v_max: f64, n: usize) -> Vec<f64> {
     (-n..=n).map(|k| v_max * (k as f64 / n as f64).powi(3)).collect()
 }
 
-/// `c_crit` = 2 m w_n of the configured plant, N s/m (the ideal damper's zeta refers to it).
-fn c_crit(cfg: &DaemonConfig) -> f64 {
-    match cfg.sim.model {
-        sim_hal::SimModel::Bed => 2.0 * (cfg.sim.plant.stiffness_n_per_m * cfg.sim.plant.mass_kg).sqrt(),
-        sim_hal::SimModel::QuarterCar => cfg.sim.quarter_car.damping_coeff(1.0),
-    }
-}
-
 /// The data set: the model's steady forces on the grid.
 pub fn data_set(cfg: &DaemonConfig, v_max: f64, nv: usize, ni: usize) -> anyhow::Result<ForceGrid> {
     if !(v_max.is_finite() && v_max > 0.0) {
@@ -99,7 +91,7 @@ pub fn data_set(cfg: &DaemonConfig, v_max: f64, nv: usize, ni: usize) -> anyhow:
     let i_max = d.i_max();
     let currents_a: Vec<f64> = (0..ni).map(|k| i_max * k as f64 / (ni - 1) as f64).collect();
     let velocities_mps = velocities(v_max, nv);
-    let cc = c_crit(cfg);
+    let cc = cfg.sim.damping_coeff(1.0);
     let mut forces_n = Vec::with_capacity(ni);
     for &i in &currents_a {
         let row: Option<Vec<f64>> = velocities_mps.iter().map(|&v| d.steady_force(v, i, cc)).collect();
@@ -116,7 +108,7 @@ pub fn data_set(cfg: &DaemonConfig, v_max: f64, nv: usize, ni: usize) -> anyhow:
 
 /// `map` against the model on points between the grid's.
 pub fn held_out(cfg: &DaemonConfig, grid: &ForceGrid, map: &DamperMap) -> HeldOut {
-    let (d, cc) = (&cfg.sim.damper, c_crit(cfg));
+    let (d, cc) = (&cfg.sim.damper, cfg.sim.damping_coeff(1.0));
     let mid = |xs: &[f64]| -> Vec<f64> { xs.windows(2).map(|w| 0.5 * (w[0] + w[1])).collect() };
     let (vs, is) = (mid(&grid.velocities_mps), mid(&grid.currents_a));
     let (mut f2, mut fmax, mut i2, mut imax, mut nf, mut ni) = (0.0, 0.0f64, 0.0, 0.0f64, 0usize, 0usize);

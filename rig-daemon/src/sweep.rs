@@ -268,13 +268,7 @@ impl SweepConfig {
     pub fn at_c_max(&self, c: f64) -> Result<SweepConfig, ParamError> {
         let mut v = self.clone();
         v.c_max_nspm.clear();
-        let zeta = match self.sim.model {
-            SimModel::Bed => {
-                let p = &self.sim.plant;
-                c / (2.0 * p.mass_kg * (p.stiffness_n_per_m / p.mass_kg).sqrt())
-            }
-            SimModel::QuarterCar => self.sim.quarter_car.damping_ratio(c),
-        };
+        let zeta = c / self.sim.damping_coeff(1.0);
         v.sim.damper.set_zeta_max(zeta).map_err(|e| ParamError::new("sweep.c_max_nspm", c, e.to_string()))?;
         for law in &mut v.laws {
             if let LawKind::Fuzzy(f) = law {

@@ -186,6 +186,15 @@ impl SimConfig {
         }
     }
 
+    /// The viscous coefficient of damping ratio `zeta` on the configured plant, N s/m: the bed's
+    /// 2 zeta sqrt(k m), the car's 2 zeta m_b w_b; what the ideal damper's zeta refers to.
+    pub fn damping_coeff(&self, zeta: f64) -> f64 {
+        match self.model {
+            SimModel::Bed => self.plant.damping_coeff(zeta),
+            SimModel::QuarterCar => self.quarter_car.damping_coeff(zeta),
+        }
+    }
+
     /// Physics sub-steps per control period (valid configs only).
     pub fn substeps(&self) -> u64 {
         self.period_ns / self.physics_step_ns.max(1)
