@@ -45,12 +45,10 @@ pub const UNKNOWN_IDS: usize = 32;
 pub struct Receiver {
     layout: CanLayout,
     states: Vec<MessageState>,
-    /// When the last SYNC went out, ns (CLOCK_REALTIME); the first mapped frame after it gives a latency.
-    sync_tx_ns: Option<u64>,
-    /// Send times of the last two SYNCs, newest first, ns (CLOCK_REALTIME): a read drains frames that
-    /// may have come before the newest SYNC, so each frame's latency is taken from the last SYNC
-    /// sent before its receive time.
-    syncs: [Option<u64>; 2],
+    /// The last two SYNCs, newest first: (send time, ns CLOCK_REALTIME; answered yet). A read drains
+    /// frames that may have come before the newest SYNC, so each frame's latency is taken from the last
+    /// SYNC sent before its receive time; that SYNC's first answer goes into the latency statistics.
+    syncs: [Option<(u64, bool)>; 2],
     latency: LatencyStats,
     /// (id with bit 31 set for extended ids, frames) of frames no mapped message has.
     unknown: [(u32, u64); UNKNOWN_IDS],
@@ -66,7 +64,6 @@ impl Receiver {
         Receiver {
             layout,
             states,
-            sync_tx_ns: None,
             syncs: [None; 2],
             latency: LatencyStats::default(),
             unknown: [(0, 0); UNKNOWN_IDS],
@@ -85,7 +82,8 @@ impl Receiver {
         &self.states
     }
 
-    /// SYNC to first mapped response, ns.
+    /// SYNC to its first mapped response, ns (a late answer, drained after the next SYNC went out,
+    /// counts for the SYNC it answered).
     pub fn latency(&self) -> &LatencyStats {
         &self.latency
     }
@@ -102,13 +100,7 @@ impl Receiver {
 
     /// A SYNC went out at `t_ns` (CLOCK_REALTIME).
     pub fn sync_sent(&mut self, t_ns: u64) {
-        self.sync_tx_ns = Some(t_ns);
-        self.syncs = [Some(t_ns), self.syncs[0]];
-    }
-
-    /// `rx_ns` minus the last SYNC sent at or before it, ns.
-    fn latency_of(&self, rx_ns: u64) -> Option<u64> {
-        self.syncs.iter().flatten().find(|&&t| t <= rx_ns).map(|&t| rx_ns - t)
+        self.syncs = [Some((t_ns, false)), self.syncs[0]];
     }
 
     /// Take in one data frame received at `rx_ns` (CLOCK_REALTIME). Frames of unmapped ids are counted;
@@ -119,7 +111,6 @@ impl Receiver {
             self.count_unknown(id, extended);
             return;
         };
-        let latency = self.latency_of(rx_ns);
         let m = &self.layout.rx[i];
         let st = &mut self.states[i];
         if data.len() != m.dlc as usize {
@@ -132,10 +123,15 @@ impl Receiver {
         let counter = m.counter.as_ref().map(|c| c.codec.raw(&buf));
         let bits = m.counter.as_ref().map_or(0, |c| c.codec.size());
         st.accept(buf, rx_ns, counter, bits);
-        st.sync_latency_ns = latency;
-        if let Some(t) = self.sync_tx_ns.take() {
-            self.latency.record(rx_ns.saturating_sub(t));
-        }
+        // The last SYNC sent at or before the frame: the frame's latency, and the SYNC's first answer.
+        let sync = self.syncs.iter_mut().flatten().find(|(t, _)| *t <= rx_ns);
+        st.sync_latency_ns = sync.map(|(t, answered)| {
+            let latency = rx_ns - *t;
+            if !std::mem::replace(answered, true) {
+                self.latency.record(latency);
+            }
+            latency
+        });
     }
 
     fn count_unknown(&mut self, id: u32, extended: bool) {
@@ -267,6 +263,11 @@ mod tests {
         // A wrong-DLC frame is no frame.
         r.on_frame(385, false, &[0u8; 7], 4_600_000);
         assert_eq!(r.sample(4_601_000, 0).frame, None);
+
+        // The statistics took each SYNC's first answer once, the late one for the SYNC it answered
+        // (4 321, 900 000 and 700 ns); the SYNC at 3 ms never got one.
+        let l = r.latency();
+        assert_eq!((l.count, l.min_ns, l.max_ns), (3, 700, 900_000), "{l:?}");
 
         // A message without a counter: the frame is there, its counter is not.
         let dbc = parse_dbc(crate::can::layout::tests_dbc(), "t.dbc").unwrap();
