@@ -194,26 +194,22 @@ fn quarter_car_sweep_at_several_c_max() {
     assert!(!o.status.success() && text(&o).contains("needs the ideal damper"), "{}", text(&o));
 }
 
+/// `rig sim --experiment PLAN --config CONFIG --log-dir DIR`, which must succeed: its log.
+fn simulated_log(plan: &Path, config: &Path, dir: &Path) -> PathBuf {
+    let (plan_s, cfg_s, dir_s) = (plan.to_str().unwrap(), config.to_str().unwrap(), dir.to_str().unwrap());
+    let o = rig(&["sim", "--experiment", plan_s, "--config", cfg_s, "--log-dir", dir_s]);
+    assert!(o.status.success(), "{}", text(&o));
+    let logs: Vec<PathBuf> = std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().path()).collect();
+    assert_eq!(logs.len(), 1, "{logs:?}");
+    logs[0].clone()
+}
+
 #[test]
 fn damper_map_from_a_characterisation_log() {
     let dir = temp_dir("fromlog");
     let cfg = root().join("config/damper-rig.toml");
-    let (plan, logs) = (root().join("plans/damper-map.toml"), dir.join("logs"));
-    let o = rig(&[
-        "sim",
-        "--experiment",
-        plan.to_str().unwrap(),
-        "--config",
-        cfg.to_str().unwrap(),
-        "--log-dir",
-        logs.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", text(&o));
-    let log = std::fs::read_dir(&logs)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .find(|p| p.extension().is_some_and(|e| e == "mcap"))
-        .unwrap();
+    let plan = root().join("plans/damper-map.toml");
+    let log = simulated_log(&plan, &cfg, &dir.join("logs"));
     let map_path = dir.join("map.json");
     let speeds = "0.01,0.02,0.05,0.1,0.2";
     let from_log = |extra: &[&str]| {
@@ -256,7 +252,6 @@ fn damper_map_from_a_characterisation_log() {
     assert!(!o.status.success() && text(&o).contains("too few samples (< 10) at 0 A and -0.3 m/s"), "{}", text(&o));
     let o = from_log(&["--velocities-mps", "0.1,0.11"]);
     assert!(!o.status.success() && text(&o).contains("would share samples"), "{}", text(&o));
-    let bed = dir.join("bed");
     // The plan on a rig without a load cell.
     let text_cfg = std::fs::read_to_string(&cfg).unwrap();
     assert!(text_cfg.contains("[sim.sensors.load_cell]\nenabled = true"));
@@ -266,18 +261,15 @@ fn damper_map_from_a_characterisation_log() {
         text_cfg.replace("[sim.sensors.load_cell]\nenabled = true", "[sim.sensors.load_cell]\nenabled = false"),
     )
     .unwrap();
+    let no_cell_log = simulated_log(&plan, &no_cell, &dir.join("no-load-cell"));
     let o = rig(&[
-        "sim",
-        "--experiment",
-        plan.to_str().unwrap(),
-        "--config",
-        no_cell.to_str().unwrap(),
-        "--log-dir",
-        bed.to_str().unwrap(),
+        "damper-map",
+        "--from-log",
+        no_cell_log.to_str().unwrap(),
+        "--velocities-mps",
+        speeds,
+        "--out",
+        "x.json",
     ]);
-    assert!(o.status.success(), "{}", text(&o));
-    let bed_log = std::fs::read_dir(&bed).unwrap().map(|e| e.unwrap().path()).next().unwrap();
-    let o =
-        rig(&["damper-map", "--from-log", bed_log.to_str().unwrap(), "--velocities-mps", speeds, "--out", "x.json"]);
     assert!(!o.status.success() && text(&o).contains("needs a load cell"), "{}", text(&o));
 }
