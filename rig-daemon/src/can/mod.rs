@@ -122,7 +122,7 @@ impl CanBackend {
         if let Some(s) = &tx.shaker {
             exc_rig = exc_rig.with_drive_limit(shaker_limit(cfg, &tx.name, s)).map_err(sim_error)?;
         }
-        let drive = match rig.receiver().layout().tx.shaker {
+        let drive = match tx.shaker {
             Some(_) => Some(exc_rig.prepare_excitation(cfg.sim.excitation.clone()).map_err(sim_error)?),
             None => None,
         };
