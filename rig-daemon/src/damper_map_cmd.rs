@@ -177,7 +177,8 @@ pub fn data_set_from_log(
     let mut cells: std::collections::BTreeMap<(u64, usize, bool), (usize, f64, f64)> = Default::default();
     let mut with_force = 0usize;
     for r in &log.records {
-        let since = starts.iter().rev().find(|&&c| c <= r.cycle).map(|&c| r.cycle - c);
+        // Steps start in cycle order: the last start at or before this cycle.
+        let since = starts.partition_point(|&c| c <= r.cycle).checked_sub(1).map(|k| r.cycle - starts[k]);
         let usable = r.status[3] == hal::SignalStatus::Fresh && r.fail_safe.is_none() && r.states.valid;
         with_force += (r.status[3] == hal::SignalStatus::Fresh) as usize;
         if !usable || since.is_none_or(|d| d < skip) {

@@ -10,9 +10,8 @@ use rig_daemon::config::DaemonConfig;
 use rig_daemon::lockstep::Lockstep;
 use sim_hal::Excitation;
 
-/// Sign disagreement shares `[sx, sv, s_vmass, s_vbase]` at `freq_hz` with estimator `est`.
-fn disagreement(freq_hz: f64, est: &EstimatorConfig) -> [f64; 4] {
-    let cfg = DaemonConfig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../config/quarter-car.toml").as_ref()).unwrap();
+/// Sign disagreement shares `[sx, sv, s_vmass, s_vbase]` on the car of `cfg` at `freq_hz` with estimator `est`.
+fn disagreement(cfg: &DaemonConfig, freq_hz: f64, est: &EstimatorConfig) -> [f64; 4] {
     let mut sim = cfg.sim.clone();
     // 0.1 m is the thesis's road; at 5 Hz that is 10 g on the road plate, still inside exact sensors.
     sim.excitation = Excitation::Sine { amplitude_m: 0.05, freq_hz };
@@ -45,15 +44,13 @@ fn disagreement(freq_hz: f64, est: &EstimatorConfig) -> [f64; 4] {
 
 #[test]
 fn the_shipped_car_settings_keep_the_signs_right_at_the_body_mode() {
-    let shipped = DaemonConfig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../config/quarter-car.toml").as_ref())
-        .unwrap()
-        .cycle
-        .estimator;
+    let cfg = DaemonConfig::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../config/quarter-car.toml").as_ref()).unwrap();
+    let shipped = cfg.cycle.estimator.clone();
     let defaults = EstimatorConfig::default();
     println!("{:>5}  {:>32}  {:>32}", "f Hz", "bed defaults: sx sv svm svb %", "shipped car settings %");
     let mut failures = Vec::new();
     for f in [0.5, 1.0, 2.0, 5.0] {
-        let (d, s) = (disagreement(f, &defaults), disagreement(f, &shipped));
+        let (d, s) = (disagreement(&cfg, f, &defaults), disagreement(&cfg, f, &shipped));
         let pct = |v: [f64; 4]| v.map(|x| format!("{:.2}", x * 100.0)).join(" ");
         println!("{f:>5}  {:>32}  {:>32}", pct(d), pct(s));
         // The test can tell: the bed defaults miss the target at the body mode.
