@@ -53,8 +53,8 @@ pub enum CurrentMapConfig {
         /// The damping coefficient at fraction 1, N s/m (finite, > 0). With the fuzzy law, its
         /// `c_max_nspm`.
         c_max_nspm: f64,
-        /// A map file (JSON, a [`DamperMapConfig`] as `rig damper-map` writes it), relative to the config
-        /// file. The daemon reads it when it loads the config and puts it in `map`, so that a log's
+        /// A map file (JSON, a [`DamperMapConfig`] as `rig damper-map` writes it), relative to the working
+        /// directory as every path in a config. The daemon reads it when it loads the config and puts it in `map`, so that a log's
         /// config holds the map itself; a config with `file` still unread cannot build a map.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         file: Option<String>,
